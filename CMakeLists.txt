@@ -43,3 +43,6 @@ set_target_properties(_core PROPERTIES
   INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib"
   BUILD_WITH_INSTALL_RPATH ON)
 install(TARGETS _core LIBRARY DESTINATION ctcs)
+# Robot, scene and task files ship inside the package (ctcs/configs); an editable install
+# reads them from the source tree instead (python/ctcs/paths.py).
+install(DIRECTORY configs/ DESTINATION ctcs/configs)
