@@ -1,0 +1,1 @@
+"""The ``ctcs`` command line (SPEC §10)."""
