@@ -23,15 +23,14 @@ find_package(pinocchio 4 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
 
-add_library(ctcs_cpp STATIC
-  cpp/src/model/robot_model.cpp
-  cpp/src/nlp/dense_nlp.cpp
-)
-file(GLOB CTCS_LP_SOURCES CONFIGURE_DEPENDS cpp/src/lp/*.cpp)
-target_sources(ctcs_cpp PRIVATE ${CTCS_LP_SOURCES})
+# Every area's sources: cpp/src/<area>/*.cpp.
+file(GLOB_RECURSE CTCS_SOURCES CONFIGURE_DEPENDS cpp/src/*.cpp)
+add_library(ctcs_cpp STATIC ${CTCS_SOURCES})
 target_include_directories(ctcs_cpp PUBLIC cpp/include)
 target_link_libraries(ctcs_cpp PUBLIC pinocchio::pinocchio Eigen3::Eigen PkgConfig::IPOPT)
 target_compile_options(ctcs_cpp PRIVATE -O3 -Wall -Wextra)
+find_package(Threads REQUIRED)
+target_link_libraries(ctcs_cpp PUBLIC Threads::Threads)
 
 file(GLOB CTCS_BINDING_SOURCES CONFIGURE_DEPENDS cpp/bindings/*.cpp)
 pybind11_add_module(_core MODULE ${CTCS_BINDING_SOURCES})

@@ -8,6 +8,8 @@ namespace ctcs::bindings {
 void bind_model(py::module_& m);
 void bind_nlp(py::module_& m);
 void bind_lp(py::module_& m);
+void bind_candidates(py::module_& m);
+void bind_capability(py::module_& m);
 }  // namespace ctcs::bindings
 
 PYBIND11_MODULE(_core, m) {
@@ -15,4 +17,6 @@ PYBIND11_MODULE(_core, m) {
   ctcs::bindings::bind_model(m);
   ctcs::bindings::bind_nlp(m);
   ctcs::bindings::bind_lp(m);
+  ctcs::bindings::bind_candidates(m);
+  ctcs::bindings::bind_capability(m);
 }
