@@ -19,6 +19,7 @@ array contributes one value per element.
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, fields, is_dataclass
@@ -27,20 +28,21 @@ from typing import Any, ClassVar, Protocol
 from firmware_bridge.codecs.errors import InvalidField
 
 __all__ = [
+    "CDR_LE_HEADER",
     "FLOAT32",
+    "INT8",
     "INT16",
     "INT32",
-    "INT8",
+    "UINT8",
     "UINT16",
     "UINT32",
-    "UINT8",
-    "CDR_LE_HEADER",
     "IdlStruct",
     "Layout",
     "Leaf",
     "Member",
     "Node",
     "Prim",
+    "build_unchecked",
     "check_float",
     "check_int",
     "layout_of",
@@ -76,7 +78,11 @@ FLOAT32 = Prim("float", "f", 4)
 
 
 class IdlStruct(Protocol):
-    """A dataclass carrying its IDL description in ``__idl__``."""
+    """A frozen, slotted dataclass carrying its IDL description.
+
+    ``__idl__`` lists the members in IDL order (same names and order as the dataclass
+    fields); the optional ``__idl_finite__`` names float members that must be finite.
+    """
 
     __idl__: ClassVar[tuple[Member, ...]]
 
@@ -107,6 +113,8 @@ class Leaf:
         as_bytes: octet array carried as a single ``bytes`` value.
         c_offset: offset in the C image [bytes].
         cdr_offset: offset in the CDR payload, after the 4-byte header [bytes].
+        finite: float member that must be finite (listed in its class's
+            ``__idl_finite__``).
     """
 
     path: str
@@ -115,6 +123,7 @@ class Leaf:
     as_bytes: bool
     c_offset: int
     cdr_offset: int
+    finite: bool = False
 
     @property
     def n_values(self) -> int:
@@ -150,14 +159,27 @@ def _roundup(x: int, a: int) -> int:
     return (x + a - 1) // a * a
 
 
+_MEMBERS: dict[type, tuple[Member, ...]] = {}
+
+
 def _members(cls: type) -> tuple[Member, ...]:
+    """``cls.__idl__``, checked once against the dataclass fields."""
+    cached = _MEMBERS.get(cls)
+    if cached is not None:
+        return cached
     members: tuple[Member, ...] | None = getattr(cls, "__idl__", None)
     if members is None or not is_dataclass(cls):
         raise TypeError(f"{cls!r} is not an IDL dataclass (no __idl__)")
     names = tuple(f.name for f in fields(cls))
     if names != tuple(m.name for m in members):
         raise TypeError(f"{cls.__name__}: dataclass fields {names} differ from __idl__")
+    _MEMBERS[cls] = members
     return members
+
+
+def _finite_names(cls: type) -> frozenset[str]:
+    names: frozenset[str] = getattr(cls, "__idl_finite__", frozenset())
+    return names
 
 
 def _c_size_align(cls: type) -> tuple[int, int]:
@@ -203,6 +225,7 @@ class _Walker:
                     as_bytes=m.type is UINT8 and m.count is not None,
                     c_offset=c_base + offset,
                     cdr_offset=self.cdr_pos,
+                    finite=m.name in _finite_names(cls),
                 )
                 self.leaves.append(leaf)
                 self.nodes.append(
@@ -263,6 +286,7 @@ class Layout:
         cdr_size: size of the CDR payload after the encapsulation header [bytes].
         c_struct: packs/unpacks the C image from/to the flat value tuple.
         cdr_struct: packs/unpacks the CDR payload from/to the flat value tuple.
+        finite_indices: positions in the flat value tuple that must be finite floats.
     """
 
     root: type
@@ -273,6 +297,7 @@ class Layout:
     cdr_size: int
     c_struct: struct.Struct
     cdr_struct: struct.Struct
+    finite_indices: tuple[int, ...]
 
     def node(self, path: str) -> Node:
         """The member at ``path`` (e.g. ``"motor_cmd[0].q"``, ``"bms_cmd"``)."""
@@ -295,15 +320,46 @@ class Layout:
         return out
 
     def build(self, values: tuple[Any, ...]) -> Any:
-        """Instance of ``root`` from a flat value tuple (inverse of :meth:`flatten`)."""
+        """Instance of ``root`` from a flat value tuple (inverse of :meth:`flatten`).
+
+        Trusted path for decoders: ``values`` must come from ``c_struct``/``cdr_struct``
+        ``unpack`` (types and ranges guaranteed), so ``__post_init__`` validation is
+        skipped; finiteness is checked here (``finite_indices``).
+
+        Raises:
+            InvalidField: a value at ``finite_indices`` is NaN or infinite.
+        """
+        if self.finite_indices:
+            finite = [values[i] for i in self.finite_indices]
+            if not all(map(math.isfinite, finite)):
+                bad = next(i for i in self.finite_indices if not math.isfinite(values[i]))
+                where = f"{self.root.__name__}: {self._value_path(bad)}"
+                raise InvalidField(f"{where} is {values[bad]}")
         obj, end = _build(self.root, values, 0)
         if end != len(values):
             raise AssertionError(f"{self.root.__name__}: {len(values) - end} values left over")
         return obj
 
+    def value_index(self, path: str) -> int:
+        """Position of leaf ``path`` (its first element) in the flat value tuple."""
+        pos = 0
+        for leaf in self.leaves:
+            if leaf.path == path:
+                return pos
+            pos += leaf.n_values
+        raise KeyError(path)
+
+    def _value_path(self, index: int) -> str:
+        pos = 0
+        for leaf in self.leaves:
+            if pos <= index < pos + leaf.n_values:
+                return leaf.path if leaf.n_values == 1 else f"{leaf.path}[{index - pos}]"
+            pos += leaf.n_values
+        raise IndexError(index)
+
 
 def _flatten(cls: type, msg: Any, out: list[Any]) -> None:
-    for m in cls.__idl__:
+    for m in _members(cls):
         v = getattr(msg, m.name)
         if isinstance(m.type, Prim):
             if m.count is None or m.type is UINT8:
@@ -317,26 +373,62 @@ def _flatten(cls: type, msg: Any, out: list[Any]) -> None:
                 _flatten(m.type, item, out)
 
 
-def _build(cls: type, values: tuple[Any, ...], pos: int) -> tuple[Any, int]:
-    args: list[Any] = []
-    for m in cls.__idl__:
-        if isinstance(m.type, Prim):
-            if m.count is None or m.type is UINT8:
-                args.append(values[pos])
-                pos += 1
+# Build plan per class: (setter, kind, count, nested class). kind 0: one value,
+# 1: ``count`` values as a tuple, 2: one nested struct, 3: ``count`` nested structs.
+_Plan = tuple[tuple[Callable[[Any, Any], None], int, int, type | None], ...]
+_PLANS: dict[type, _Plan] = {}
+
+
+def _plan(cls: type) -> _Plan:
+    plan = _PLANS.get(cls)
+    if plan is None:
+        steps: list[tuple[Callable[[Any, Any], None], int, int, type | None]] = []
+        for m in _members(cls):
+            descriptor: Any = cls.__dict__.get(m.name)
+            if not hasattr(descriptor, "__set__"):
+                raise TypeError(f"{cls.__name__} must be a slotted dataclass (slots=True)")
+            setter = descriptor.__set__
+            if isinstance(m.type, Prim):
+                kind = 0 if m.count is None or m.type is UINT8 else 1
+                steps.append((setter, kind, m.count or 1, None))
             else:
-                args.append(values[pos : pos + m.count])
-                pos += m.count
-        elif m.count is None:
-            obj, pos = _build(m.type, values, pos)
-            args.append(obj)
+                steps.append((setter, 2 if m.count is None else 3, m.count or 1, m.type))
+        plan = _PLANS[cls] = tuple(steps)
+    return plan
+
+
+def build_unchecked(cls: type, values: tuple[Any, ...]) -> Any:
+    """Instance of IDL dataclass ``cls`` from its flat values, skipping validation.
+
+    Only for values already validated (by :func:`check_int` / :func:`check_float`) or
+    produced by ``struct.unpack`` of the layout; anything else breaks the invariants.
+    """
+    obj, end = _build(cls, values, 0)
+    if end != len(values):
+        raise AssertionError(f"{cls.__name__}: {len(values) - end} values left over")
+    return obj
+
+
+def _build(cls: type, values: tuple[Any, ...], pos: int) -> tuple[Any, int]:
+    """Instance of ``cls`` from ``values[pos:]`` without ``__post_init__`` (trusted)."""
+    obj: Any = object.__new__(cls)
+    for setter, kind, count, sub in _plan(cls):
+        if kind == 0:
+            setter(obj, values[pos])
+            pos += 1
+        elif kind == 1:
+            setter(obj, values[pos : pos + count])
+            pos += count
+        elif kind == 2:
+            item, pos = _build(sub, values, pos)  # type: ignore[arg-type]
+            setter(obj, item)
         else:
             items = []
-            for _ in range(m.count):
-                obj, pos = _build(m.type, values, pos)
-                items.append(obj)
-            args.append(tuple(items))
-    return cls(*args), pos
+            for _ in range(count):
+                item, pos = _build(sub, values, pos)  # type: ignore[arg-type]
+                items.append(item)
+            setter(obj, tuple(items))
+    return obj, pos
 
 
 _LAYOUTS: dict[type, Layout] = {}
@@ -352,6 +444,12 @@ def layout_of(cls: type) -> Layout:
     walker.struct(cls, "", 0)
     leaves = walker.leaves
     cdr_size = walker.cdr_pos
+    finite_indices: list[int] = []
+    pos = 0
+    for leaf in leaves:
+        if leaf.finite:
+            finite_indices.extend(range(pos, pos + leaf.n_values))
+        pos += leaf.n_values
     layout = Layout(
         root=cls,
         leaves=tuple(leaves),
@@ -361,6 +459,7 @@ def layout_of(cls: type) -> Layout:
         cdr_size=cdr_size,
         c_struct=struct.Struct(_format(leaves, c_size, lambda leaf: leaf.c_offset)),
         cdr_struct=struct.Struct(_format(leaves, cdr_size, lambda leaf: leaf.cdr_offset)),
+        finite_indices=tuple(finite_indices),
     )
     if layout.c_struct.size != c_size or layout.cdr_struct.size != cdr_size:
         raise AssertionError(f"{cls.__name__}: struct format size disagrees with layout")
@@ -382,92 +481,144 @@ _F32_MAX = 3.4028234663852886e38
 
 
 def check_int(owner: str, name: str, value: Any, prim: Prim) -> int:
-    """``value`` as an int within the range of ``prim``; :class:`InvalidField` otherwise."""
+    """``value`` as an int within the range of ``prim``; :class:`InvalidField` otherwise.
+
+    Accepts ``int`` and anything with ``__index__`` (numpy integers); rejects floats,
+    so nothing is silently truncated.
+    """
     lo, hi = _INT_RANGES[prim]
-    try:
-        v = value.__index__()
-    except AttributeError:
-        raise InvalidField(f"{owner}.{name}: expected an integer, got {value!r}") from None
+    if type(value) is int:
+        v = value
+    else:
+        try:
+            v = value.__index__()
+        except AttributeError:
+            raise InvalidField(f"{owner}.{name}: expected an integer, got {value!r}") from None
     if not lo <= v <= hi:
         raise InvalidField(f"{owner}.{name}={v} outside {prim.idl} range [{lo}, {hi}]")
     return v
 
 
 def check_float(owner: str, name: str, value: Any, finite: bool) -> float:
-    """``value`` as a float that fits a float32 (and is finite if ``finite``)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidField(f"{owner}.{name}: expected a float, got {value!r}") from None
-    if v != v or v in (float("inf"), float("-inf")):
+    """``value`` as a float that fits a float32 (and is finite if ``finite``).
+
+    Accepts real numbers (``int``, ``float``, numpy scalars); rejects strings.
+    """
+    if type(value) is float:
+        v = value
+    elif isinstance(value, (str, bytes, bytearray)):
+        raise InvalidField(f"{owner}.{name}: expected a float, got {value!r}")
+    else:
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise InvalidField(f"{owner}.{name}: expected a float, got {value!r}") from None
+    if -_F32_MAX <= v <= _F32_MAX:
+        return v
+    if v != v or v in (math.inf, -math.inf):
         if finite:
             raise InvalidField(f"{owner}.{name}={v} is not finite")
-    elif abs(v) > _F32_MAX:
-        raise InvalidField(f"{owner}.{name}={v} overflows float32")
-    return v
+        return v
+    raise InvalidField(f"{owner}.{name}={v} overflows float32")
 
 
-def validate_struct(obj: Any, finite: frozenset[str] = frozenset()) -> None:
+# Validation plan per class: (name, kind, prim, count, finite, nested class) with kind
+# 0 int scalar, 1 float scalar, 2 octet array, 3 int array, 4 float array, 5 struct,
+# 6 struct array.
+_Check = tuple[str, int, Prim | None, int, bool, type | None]
+_CHECKS: dict[type, tuple[_Check, ...]] = {}
+
+
+def _checks(cls: type) -> tuple[_Check, ...]:
+    plan = _CHECKS.get(cls)
+    if plan is None:
+        finite = _finite_names(cls)
+        steps: list[_Check] = []
+        for m in _members(cls):
+            n = m.count or 1
+            if isinstance(m.type, Prim):
+                is_float = m.type is FLOAT32
+                if m.count is None:
+                    kind = 1 if is_float else 0
+                elif m.type is UINT8:
+                    kind = 2
+                else:
+                    kind = 4 if is_float else 3
+                steps.append((m.name, kind, m.type, n, m.name in finite, None))
+            else:
+                steps.append((m.name, 5 if m.count is None else 6, None, n, False, m.type))
+        plan = _CHECKS[cls] = tuple(steps)
+    return plan
+
+
+def _as_tuple(owner: str, name: str, value: Any, count: int) -> tuple[Any, ...]:
+    if type(value) is tuple:
+        items = value
+    else:
+        if isinstance(value, (str, bytes, bytearray)):
+            raise InvalidField(f"{owner}.{name}: expected an array, got {value!r}")
+        try:
+            items = tuple(value)
+        except TypeError:
+            raise InvalidField(f"{owner}.{name}: expected an array, got {value!r}") from None
+    if len(items) != count:
+        raise InvalidField(f"{owner}.{name}: {len(items)} elements, expected {count}")
+    return items
+
+
+def validate_struct(obj: Any) -> None:
     """Check and normalise every member of a frozen IDL dataclass instance in place.
 
     Scalars become ``int``/``float``; octet arrays become ``bytes``; other arrays become
     tuples; nested members must already be instances of their IDL dataclass.
 
     Args:
-        obj: the instance (called from ``__post_init__``).
-        finite: names of float members that must be finite.
+        obj: the instance (called from ``__post_init__``); float members named in its
+            class's ``__idl_finite__`` must be finite.
 
     Raises:
         InvalidField: wrong type, wrong array length or out-of-range value.
     """
     cls = type(obj)
     owner = cls.__name__
-    for m in cls.__idl__:
-        value = getattr(obj, m.name)
-        if isinstance(m.type, Prim):
-            is_float = m.type is FLOAT32
-            need_finite = m.name in finite
-            if m.count is None:
-                new: Any = (
-                    check_float(owner, m.name, value, need_finite)
-                    if is_float
-                    else check_int(owner, m.name, value, m.type)
-                )
-            elif m.type is UINT8:
-                if isinstance(value, bytes):
-                    new = value
-                else:
-                    try:
-                        new = bytes(value)
-                    except (TypeError, ValueError):
-                        raise InvalidField(
-                            f"{owner}.{m.name}: expected {m.count} octets, got {value!r}"
-                        ) from None
-                if len(new) != m.count:
-                    raise InvalidField(f"{owner}.{m.name}: {len(new)} octets, expected {m.count}")
+    for name, kind, prim, count, finite, sub in _checks(cls):
+        value = getattr(obj, name)
+        new: Any
+        if kind == 0:
+            new = check_int(owner, name, value, prim)  # type: ignore[arg-type]
+        elif kind == 1:
+            new = check_float(owner, name, value, finite)
+        elif kind == 2:
+            if type(value) is bytes:
+                new = value
+            elif isinstance(value, str):
+                raise InvalidField(f"{owner}.{name}: expected {count} octets, got {value!r}")
             else:
                 try:
-                    items = tuple(value)
-                except TypeError:
-                    raise InvalidField(f"{owner}.{m.name}: expected an array, got {value!r}") from None
-                if len(items) != m.count:
-                    raise InvalidField(f"{owner}.{m.name}: {len(items)} elements, expected {m.count}")
-                if is_float:
-                    new = tuple(check_float(owner, m.name, v, need_finite) for v in items)
-                else:
-                    new = tuple(check_int(owner, m.name, v, m.type) for v in items)
-        elif m.count is None:
-            if not isinstance(value, m.type):
-                raise InvalidField(f"{owner}.{m.name}: expected {m.type.__name__}, got {value!r}")
+                    new = bytes(value)
+                except (TypeError, ValueError):
+                    raise InvalidField(
+                        f"{owner}.{name}: expected {count} octets, got {value!r}"
+                    ) from None
+            if len(new) != count:
+                raise InvalidField(f"{owner}.{name}: {len(new)} octets, expected {count}")
+        elif kind == 3:
+            items = _as_tuple(owner, name, value, count)
+            new = tuple(check_int(owner, name, v, prim) for v in items)  # type: ignore[arg-type]
+        elif kind == 4:
+            items = _as_tuple(owner, name, value, count)
+            new = tuple(check_float(owner, name, v, finite) for v in items)
+        elif kind == 5:
+            if type(value) is not sub:
+                raise InvalidField(f"{owner}.{name}: expected {_name(sub)}, got {value!r}")
             new = value
         else:
-            try:
-                new = tuple(value)
-            except TypeError:
-                raise InvalidField(f"{owner}.{m.name}: expected an array, got {value!r}") from None
-            if len(new) != m.count or not all(isinstance(v, m.type) for v in new):
-                raise InvalidField(
-                    f"{owner}.{m.name}: expected {m.count} {m.type.__name__}, got {len(new)} items"
-                )
+            new = _as_tuple(owner, name, value, count)
+            if not all(type(v) is sub for v in new):
+                raise InvalidField(f"{owner}.{name}: expected {count} {_name(sub)}")
         if new is not value:
-            object.__setattr__(obj, m.name, new)
+            object.__setattr__(obj, name, new)
+
+
+def _name(cls: type | None) -> str:
+    return "?" if cls is None else cls.__name__

@@ -15,6 +15,7 @@ __all__ = [
     "CrcMismatch",
     "ExtendedIdRejected",
     "InvalidField",
+    "NotADataFrame",
     "TrailingBytes",
     "TruncatedMessage",
     "UnknownFrame",
@@ -50,9 +51,7 @@ class CrcMismatch(CodecError):
     """
 
     def __init__(self, type_name: str, received: int, computed: int) -> None:
-        super().__init__(
-            f"{type_name}: crc field 0x{received:08X} != computed 0x{computed:08X}"
-        )
+        super().__init__(f"{type_name}: crc field 0x{received:08X} != computed 0x{computed:08X}")
         self.received = received
         self.computed = computed
 
@@ -81,4 +80,8 @@ class BadDlc(CodecError):
 
 
 class ExtendedIdRejected(CodecError):
-    """A 29-bit (extended) id, remote, error or CAN-FD frame: NERO uses CAN 2.0 11-bit ids."""
+    """A 29-bit (extended) id: NERO uses CAN 2.0 standard 11-bit ids only."""
+
+
+class NotADataFrame(CodecError):
+    """A remote, error or CAN-FD frame: NERO uses classic CAN 2.0 data frames only."""

@@ -40,6 +40,9 @@ from firmware_bridge.codecs.cdr import (
     UINT32,
     Layout,
     Member,
+    build_unchecked,
+    check_float,
+    check_int,
     layout_of,
     validate_struct,
 )
@@ -53,22 +56,22 @@ from firmware_bridge.codecs.errors import (
 )
 
 __all__ = [
-    "BmsCmd_",
-    "BmsState_",
     "GO2_MOTOR_SLOTS",
     "HEAD",
-    "IMUState_",
     "LEVEL_FLAG_LOW",
     "LOWCMD_CRC_WORDS",
     "LOWCMD_LAYOUT",
     "LOWSTATE_CRC_WORDS",
     "LOWSTATE_LAYOUT",
+    "MOTOR_MODE_SERVO",
+    "NUM_MOTOR_SLOTS",
+    "BmsCmd_",
+    "BmsState_",
+    "IMUState_",
     "LowCmd_",
     "LowState_",
-    "MOTOR_MODE_SERVO",
     "MotorCmd_",
     "MotorState_",
-    "NUM_MOTOR_SLOTS",
     "decode_lowcmd",
     "decode_lowstate",
     "encode_lowcmd",
@@ -121,6 +124,7 @@ class MotorCmd_:
         Member("kd", FLOAT32),
         Member("reserve", UINT32, 3),
     )
+    __idl_finite__: ClassVar[frozenset[str]] = frozenset(("q", "dq", "tau", "kp", "kd"))
 
     mode: int = 0
     q: float = 0.0
@@ -131,7 +135,7 @@ class MotorCmd_:
     reserve: tuple[int, ...] = (0, 0, 0)
 
     def __post_init__(self) -> None:
-        validate_struct(self, finite=frozenset(("q", "dq", "tau", "kp", "kd")))
+        validate_struct(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -472,13 +476,19 @@ def _decode(layout: Layout, data: bytes | bytearray | memoryview, verify_crc: bo
 # --- LowCmd_ API --------------------------------------------------------------------
 
 
-def _per_slot(name: str, values: Sequence[float] | None) -> list[float]:
-    """Per-slot floats: ``len(values)`` <= 20 leading slots given, the rest 0."""
+def _per_slot(owner: str, name: str, values: Sequence[float] | None) -> list[float]:
+    """Validated per-slot floats: the first ``len(values)`` <= 20 slots, the rest 0.
+
+    Raises:
+        InvalidField: more than 20 values, or a value not finite / not a float32.
+    """
     if values is None:
         return [0.0] * NUM_MOTOR_SLOTS
-    out = [float(v) for v in values]
+    if isinstance(values, (str, bytes)):
+        raise InvalidField(f"{owner}: {name} must be a sequence of floats")
+    out = [check_float(owner, name, v, True) for v in values]
     if len(out) > NUM_MOTOR_SLOTS:
-        raise InvalidField(f"{name}: {len(out)} values for {NUM_MOTOR_SLOTS} motor slots")
+        raise InvalidField(f"{owner}: {len(out)} {name} values for {NUM_MOTOR_SLOTS} motor slots")
     return out + [0.0] * (NUM_MOTOR_SLOTS - len(out))
 
 
@@ -513,11 +523,15 @@ def make_lowcmd(
     Raises:
         InvalidField: more than 20 values, non-finite values or out-of-range members.
     """
+    owner = "make_lowcmd"
+    mode = check_int(owner, "mode", mode, UINT8)
     qs, dqs, kps, kds, taus = (
-        _per_slot(n, v) for n, v in (("q", q), ("dq", dq), ("kp", kp), ("kd", kd), ("tau", tau))
+        _per_slot(owner, n, v)
+        for n, v in (("q", q), ("dq", dq), ("kp", kp), ("kd", kd), ("tau", tau))
     )
+    # Every value is validated above: build the 20 motors on the trusted path.
     motors = tuple(
-        MotorCmd_(mode=mode, q=qs[i], dq=dqs[i], tau=taus[i], kp=kps[i], kd=kds[i])
+        build_unchecked(MotorCmd_, (mode, qs[i], dqs[i], taus[i], kps[i], kds[i], 0, 0, 0))
         for i in range(NUM_MOTOR_SLOTS)
     )
     return LowCmd_(head=head, level_flag=level_flag, motor_cmd=motors, **fields_)
@@ -582,9 +596,15 @@ def make_lowstate(
     Returns:
         The message, ``crc`` 0 (``encode_lowstate`` fills it).
     """
-    qs, dqs, taus = (_per_slot(n, v) for n, v in (("q", q), ("dq", dq), ("tau_est", tau_est)))
+    owner = "make_lowstate"
+    mode = check_int(owner, "mode", mode, UINT8)
+    qs, dqs, taus = (
+        _per_slot(owner, n, v) for n, v in (("q", q), ("dq", dq), ("tau_est", tau_est))
+    )
     motors = tuple(
-        MotorState_(mode=mode, q=qs[i], dq=dqs[i], tau_est=taus[i], q_raw=qs[i], dq_raw=dqs[i])
+        build_unchecked(
+            MotorState_, (mode, qs[i], dqs[i], 0.0, taus[i], qs[i], dqs[i], 0.0, 0, 0, 0, 0)
+        )
         for i in range(NUM_MOTOR_SLOTS)
     )
     return LowState_(
@@ -611,9 +631,7 @@ def encode_lowstate(msg: LowState_) -> bytes:
     return _encode(LOWSTATE_LAYOUT, msg)
 
 
-def decode_lowstate(
-    data: bytes | bytearray | memoryview, *, verify_crc: bool = True
-) -> LowState_:
+def decode_lowstate(data: bytes | bytearray | memoryview, *, verify_crc: bool = True) -> LowState_:
     """``LowState_`` from CDR bytes.
 
     Raises:
