@@ -78,14 +78,14 @@ def _cmd_stand(args: argparse.Namespace) -> int:
     if not args.duration > 0:
         raise CliError(f"--duration must be > 0 s, got {args.duration}")
     report = run_stand_check(duration_s=args.duration)
-    doc = report.to_dict()
+    doc = report.as_dict()
 
     def text(d: dict[str, Any]) -> str:
         return "twin stand check: " + "   ".join(
             f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in d.items())
 
     _emit(doc, args.json, text)
-    return 0 if report.passed else EXIT_FAILURE
+    return 0 if report.ok else EXIT_FAILURE
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,539 @@
+"""The MuJoCo twin model, generated from the robot description and the scene (SPEC §1, §8).
+
+The robot part is the composite URDF that Pinocchio loads (``robot.urdf_path``), read by
+MuJoCo's URDF importer with every ``<visual>`` / ``<collision>`` element removed (the DAE
+visuals cannot be loaded and the convex STLs are not wanted) and with the importer told to
+keep every link as its own body and to take masses and inertias from the URDF verbatim::
+
+    <compiler discardvisual="true" fusestatic="false" inertiafromgeom="false"
+              balanceinertia="false" boundmass="0" boundinertia="0"/>
+
+After the import, ``discardvisual`` is switched off again (it would drop the twin's own
+visual-only geoms) and links without ``<inertial>`` (ee, plate_face, plate_edge) are made
+explicitly massless with their inertial frame at the body origin (MuJoCo's compiler would
+otherwise give them their parent-relative pose as inertial frame).
+
+Everything else is added with :class:`mujoco.MjSpec`: a free joint ``root_joint`` on the
+``base`` body, primitive geometry (foot spheres, trunk box, plate box, visual capsules),
+19 torque actuators, the sensors, and the scene (ground plane + the 9 surfaces).
+
+Friction rule. MuJoCo has one friction coefficient per contact. Scene geoms carry
+``priority=1`` and robot geoms ``priority=0``, so every robot–environment contact takes
+its friction, ``condim``, ``solref`` and ``solimp`` from the environment geom:
+
+* ground: ``scene.ground_mu`` always;
+* support surfaces: ``mu_static`` when ``support_friction="static"`` (sticking tasks),
+  ``mu_kinetic`` when ``support_friction="kinetic"`` (walking tasks, the plate slides).
+
+Collision filter: robot geoms ``contype=1, conaffinity=2``; environment geoms
+``contype=2, conaffinity=1``. The robot therefore never collides with itself and the
+environment never with itself; only feet, trunk box and plate collide (with the
+environment). Visual-only geoms have ``contype=conaffinity=0``.
+
+Joint order: MuJoCo's joints, qpos and dofs follow the composite URDF tree exactly as
+Pinocchio does (checked at build time), so :mod:`ctcs.model.conventions` converts states.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Literal, Mapping
+
+import mujoco
+import numpy as np
+
+from ctcs.model import RobotModel, load_robot
+from ctcs.model.conventions import qpos_mj_to_pin, qpos_pin_to_mj, qvel_mj_to_pin, qvel_pin_to_mj
+from ctcs.model.description import (
+    BASE_FRAME,
+    EE_FRAME,
+    PLATE_EDGE_FRAME,
+    PLATE_FACE_FRAME,
+    PLATE_LINK,
+)
+from ctcs.scene import Scene, Surface, load_scene
+
+log = logging.getLogger(__name__)
+
+#: Physics time step of the twin [s]; the one default (500 Hz, the tracking-layer rate).
+TIMESTEP_S = 0.002
+#: Name of the free joint on the base (the same name as Pinocchio's root joint).
+ROOT_JOINT = "root_joint"
+#: The Go2 IMU link of the URDF.
+IMU_LINK = "imu"
+
+SupportFriction = Literal["static", "kinetic"]
+
+# Collision bitmasks (see module docstring).
+_ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 1, 2
+_ENV_CONTYPE, _ENV_CONAFFINITY = 2, 1
+
+
+class TwinBuildError(RuntimeError):
+    """The twin could not be generated consistently from the description and the scene."""
+
+
+@dataclass(frozen=True)
+class TwinParams:
+    """Twin-only physical parameters; the defaults live here and nowhere else.
+
+    Joint damping / armature are not in the URDF (Pinocchio's model has none): they are
+    small, twin-only regularisers. The armature also stands in for the motors' reflected
+    rotor inertia, which keeps the very light wrist links (nero_link7: 1 g) well
+    conditioned at a 2 ms step. Quasi-static models (LPs, gravity compensation) are
+    unaffected by either.
+    """
+
+    leg_damping_Nms_per_rad: float = 0.1   #: viscous joint damping, Go2 joints [N·m·s/rad]
+    arm_damping_Nms_per_rad: float = 0.1   #: viscous joint damping, NERO joints [N·m·s/rad]
+    leg_armature_kgm2: float = 0.01        #: reflected rotor inertia, Go2 joints [kg·m²]
+    arm_armature_kgm2: float = 0.01        #: reflected rotor inertia, NERO joints [kg·m²]
+    #: Contact (solref): time constant [s] and damping ratio. 4 ms = 2 × timestep, the
+    #: stiffest MuJoCo accepts without clamping at the default 2 ms step.
+    contact_timeconst_s: float = 0.004
+    contact_dampratio: float = 1.0
+    #: Contact impedance (solimp): d0, dwidth, width [m], midpoint, power.
+    contact_solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
+    #: Friction cone: elliptic (exact Coulomb cone; the project's LPs use an inner pyramid,
+    #: so a force the LP certifies is inside the twin's cone).
+    cone: str = "elliptic"
+    #: implicitfast: joint damping and armature treated implicitly at the cost of one
+    #: factorisation per step (RK4 costs 4 evaluations and is explicit in the damping,
+    #: and MuJoCo's contacts are not smooth enough to profit from a 4th-order method).
+    integrator: str = "implicitfast"
+    trunk_box_m: tuple[float, float, float] = (0.3762, 0.0935, 0.114)  #: Go2 trunk (x, y, z)
+    touch_margin_m: float = 0.004   #: foot touch-sensor sphere = foot radius + this [m]
+    wall_thickness_m: float = 0.10  #: wall box thickness behind its face [m]
+    #: table top slab thickness [m]: the top overhangs its pedestal so that the left feet
+    #: (which reach ~1 cm past the table's near edge) stand under it
+    table_slab_m: float = 0.03
+    table_pedestal_setback_m: float = 0.25  #: pedestal starts this far behind the near edge [m]
+    ground_size_m: float = 12.0     #: half-extent of the (visual) ground plane [m]
+
+
+@dataclass(frozen=True, eq=False)
+class TwinModel:
+    """A compiled twin: the constant ``mjModel`` and the index maps into it.
+
+    All index arrays are read-only ``int`` arrays; joint-indexed arrays follow the
+    Pinocchio tree order (``robot.joint_order.actuated``: FL, FR, RL, RR legs, then
+    nero_joint1..7). Foot-indexed arrays follow ``robot.description.foot_frames``.
+    """
+
+    model: mujoco.MjModel
+    support_friction: SupportFriction
+    joint_names: tuple[str, ...]      #: the 19 actuated joints, tree order
+    base_qpos_adr: int                #: qpos[adr:adr+7] = position (3), quaternion w x y z (4)
+    base_qvel_adr: int                #: qvel[adr:adr+6] = world linear, body angular velocity
+    joint_ids: np.ndarray             #: (19,) MuJoCo joint ids
+    joint_qpos_adr: np.ndarray        #: (19,) qpos addresses
+    joint_dof_adr: np.ndarray         #: (19,) dof (qvel / qfrc) addresses
+    actuator_ids: np.ndarray          #: (19,) motor actuator ids; ctrl = joint torque [N·m]
+    torque_limit_Nm: np.ndarray       #: (19,) ctrlrange / forcerange half-width [N·m]
+    foot_names: tuple[str, str, str, str]
+    foot_body_ids: np.ndarray         #: (4,)
+    foot_geom_ids: np.ndarray         #: (4,) collision spheres
+    foot_site_ids: np.ndarray         #: (4,) touch-sensor sites
+    base_body_id: int
+    trunk_geom_id: int
+    plate_geom_id: int
+    ee_body_id: int
+    ee_site_id: int
+    imu_site_id: int
+    ground_geom_id: int
+    surface_geom_ids: Mapping[str, int]   #: surface name → collision geom id
+    sensor_slices: Mapping[str, slice]    #: sensor name → slice into data.sensordata
+    frame_body_ids: Mapping[str, int] = field(default_factory=dict)  #: named frames → body
+
+    # ---------------------------------------------------------------- state
+    def make_data(self) -> mujoco.MjData:
+        """A fresh scratch ``mjData`` for this model."""
+        return mujoco.MjData(self.model)
+
+    def set_pin_state(self, data: mujoco.MjData, q: np.ndarray,
+                      v: np.ndarray | None = None) -> None:
+        """Write a Pinocchio state into ``data`` (no forward call).
+
+        q: Pinocchio configuration (26,) [m, xyzw, rad]; v: Pinocchio velocity (25,) or
+        None for zero."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.model.nq,):
+            raise ValueError(f"q must have shape ({self.model.nq},), got {q.shape}")
+        data.qpos[:] = qpos_pin_to_mj(q)
+        data.qvel[:] = 0.0 if v is None else qvel_pin_to_mj(q, v)
+
+    def pin_state(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """The state of ``data`` in Pinocchio's conventions: (q (26,), v (25,))."""
+        return qpos_mj_to_pin(data.qpos), qvel_mj_to_pin(data.qpos, data.qvel)
+
+    # ---------------------------------------------------------------- sensors
+    def sensor(self, data: mujoco.MjData, name: str) -> np.ndarray:
+        """A copy of one sensor's output (dim,)."""
+        try:
+            return data.sensordata[self.sensor_slices[name]].copy()
+        except KeyError:
+            have = ", ".join(self.sensor_slices)
+            raise KeyError(f"unknown sensor '{name}' (have {have})") from None
+
+    def foot_touch_N(self, data: mujoco.MjData) -> np.ndarray:
+        """Touch sensors (4,) [N]: summed normal contact force inside each foot site."""
+        return np.array([data.sensordata[self.sensor_slices[f"{f}_touch"]][0]
+                         for f in self.foot_names])
+
+    def foot_contact_forces(self, data: mujoco.MjData) -> np.ndarray:
+        """Total contact force (4, 3) [N] that the environment applies to each foot sphere,
+        world axes, summed over all active contacts of that foot geom (needs mj_forward or
+        mj_step to have run)."""
+        out = np.zeros((4, 3))
+        f6 = np.zeros(6)
+        index = {int(g): i for i, g in enumerate(self.foot_geom_ids)}
+        for k in range(data.ncon):
+            c = data.contact[k]
+            i1, i2 = index.get(int(c.geom1)), index.get(int(c.geom2))
+            if i1 is None and i2 is None:
+                continue
+            mujoco.mj_contactForce(self.model, data, k, f6)
+            # Contact frame rows = axes (normal first, from geom1 to geom2); the force is
+            # the one geom1 applies to geom2.
+            f_world = c.frame.reshape(3, 3).T @ f6[:3]
+            if i2 is not None:
+                out[i2] += f_world
+            if i1 is not None:
+                out[i1] -= f_world
+        return out
+
+    def measured_ee_wrench(self, data: mujoco.MjData) -> np.ndarray:
+        """The wrist F/T sensor as the wrench (6,) (force [N], moment about the ``ee``
+        origin [N·m], world axes) that the environment applies to the end effector.
+
+        MuJoCo's force/torque sensors at ``ee_site`` report, in the site frame, the wrench
+        the flange exerts on the (massless) ``ee`` body, i.e. minus the external load."""
+        R = data.site_xmat[self.ee_site_id].reshape(3, 3)
+        f = data.sensordata[self.sensor_slices["ee_force"]]
+        t = data.sensordata[self.sensor_slices["ee_torque"]]
+        return -np.concatenate([R @ f, R @ t])
+
+    # ---------------------------------------------------------------- loads
+    def set_ee_wrench(self, data: mujoco.MjData, wrench_world: np.ndarray) -> None:
+        """Apply a wrench (6,) (force [N], moment [N·m], world axes) to the end effector
+        at the ``ee`` frame origin; it stays applied until changed."""
+        w = np.asarray(wrench_world, dtype=float)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            raise ValueError(f"wrench must be 6 finite numbers, got shape {w.shape}")
+        data.xfrc_applied[self.ee_body_id] = w
+
+
+def _strip_urdf(urdf_text: str) -> str:
+    """The URDF with every visual/collision element removed and the MuJoCo compiler
+    settings of the module docstring added."""
+    root = ET.fromstring(urdf_text)
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for e in link.findall(tag):
+                link.remove(e)
+    for e in root.findall("mujoco"):
+        root.remove(e)
+    ext = ET.SubElement(root, "mujoco")
+    ET.SubElement(ext, "compiler", discardvisual="true", fusestatic="false",
+                  inertiafromgeom="false", balanceinertia="false", boundmass="0",
+                  boundinertia="0")
+    if "<mesh" in ET.tostring(root, encoding="unicode"):
+        raise TwinBuildError("mesh geometry left in the URDF after stripping")
+    return ET.tostring(root, encoding="unicode")
+
+
+def _surface_box(surface: Surface, params: TwinParams) -> tuple[np.ndarray, np.ndarray]:
+    """Collision box of a surface: centre (3,) [m] and half sizes (3,) [m], axis-aligned.
+
+    wall: a slab behind its face, from the ground to the top of the usable region;
+    table: the top slab (table_slab_m thick), near edge at the scene's edge (its pedestal
+    is added separately, set back so that the feet fit under the overhang);
+    rail: a bar of face_height_m square section at height_m, face at the scene's face."""
+    poly = surface.polygon_m
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
+    n = surface.normal
+    if surface.kind == "horizontal_top":
+        if not np.allclose(n, [0.0, 0.0, 1.0]):
+            raise TwinBuildError(f"surface '{surface.name}': table normal must be +z")
+        h = surface.params["height_m"]
+        lo = np.array([lo[0], lo[1], h - params.table_slab_m])
+        hi = np.array([hi[0], hi[1], h])
+    else:
+        axis = int(np.argmax(np.abs(n)))
+        if axis == 2 or not np.isclose(abs(n[axis]), 1.0):
+            raise TwinBuildError(f"surface '{surface.name}': normal must be along world x or y")
+        depth = (params.wall_thickness_m if surface.kind == "vertical_plane"
+                 else surface.params["face_height_m"])
+        face = surface.point_m[axis]
+        behind = face - math.copysign(depth, n[axis])  # away from the robot
+        lo, hi = lo.copy(), hi.copy()
+        lo[axis], hi[axis] = min(face, behind), max(face, behind)
+        if surface.kind == "vertical_plane":
+            lo[2] = 0.0
+    return 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+
+def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None, *,
+                    support_friction: SupportFriction = "static",
+                    timestep_s: float = TIMESTEP_S,
+                    params: TwinParams | None = None) -> mujoco.MjSpec:
+    """The twin as an (uncompiled) :class:`mujoco.MjSpec`.
+
+    robot: the composite robot (default :func:`ctcs.model.load_robot`); scene: the
+    environment (default :func:`ctcs.scene.load_scene`); timestep_s: physics step [s];
+    params: twin-only parameters (:class:`TwinParams`).
+
+    support_friction — MuJoCo has ONE friction coefficient per contact, so the twin must
+    pick one per surface: ``"static"`` gives every support surface its ``mu_static``
+    (sticking tasks: the plate must hold still), ``"kinetic"`` its ``mu_kinetic``
+    (walking tasks: the plate slides along the surface). The ground always uses
+    ``scene.ground_mu``. Environment geoms have the higher priority, so their coefficient
+    is the contact's coefficient whatever the robot geom's own value.
+    """
+    if support_friction not in ("static", "kinetic"):
+        raise ValueError(
+            f"support_friction must be 'static' or 'kinetic', got {support_friction!r}")
+    if not (timestep_s > 0 and math.isfinite(timestep_s)):
+        raise ValueError(f"timestep_s must be > 0, got {timestep_s}")
+    robot = robot if robot is not None else load_robot()
+    scene = scene if scene is not None else load_scene()
+    p = params if params is not None else TwinParams()
+    desc = robot.description
+
+    spec = mujoco.MjSpec.from_string(_strip_urdf(robot.urdf_path.read_text()))
+    c = spec.compiler
+    if (c.fusestatic or c.balanceinertia or c.boundmass != 0 or c.boundinertia != 0
+            or c.inertiafromgeom != mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE):
+        raise TwinBuildError("MuJoCo compiler settings were not applied to the URDF import")
+    spec.modelname = "ctcs_twin"
+    # discardvisual only served the URDF import; keep our own visual-only geoms.
+    c.discardvisual = False
+
+    # Links without <inertial> (ee, plate_face, plate_edge) come in with an undefined
+    # inertial frame, which MuJoCo's compiler then fills with the body's own pose in its
+    # parent (wrong frame: xfrc_applied on ee would act off the ee origin). Make them
+    # explicitly massless with the inertial frame at the body origin.
+    for b in spec.bodies:
+        if b.name != "world" and not b.explicitinertial and b.mass == 0.0:
+            b.ipos, b.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
+            b.inertia = [0.0, 0.0, 0.0]
+            b.explicitinertial = True
+
+    # ---- options
+    o = spec.option
+    o.timestep = timestep_s
+    o.gravity = [0.0, 0.0, -9.81]
+    o.integrator = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+                    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+                    "euler": mujoco.mjtIntegrator.mjINT_EULER}[p.integrator]
+    o.cone = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC,
+              "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}[p.cone]
+    solref = [p.contact_timeconst_s, p.contact_dampratio]
+    solimp = list(p.contact_solimp)
+
+    def body(name: str) -> mujoco.MjsBody:
+        b = spec.body(name)
+        if b is None:
+            raise TwinBuildError(f"body '{name}' is missing from the imported URDF")
+        return b
+
+    def robot_geom(b: mujoco.MjsBody, name: str, gtype: mujoco.mjtGeom, size, pos=(0, 0, 0),
+                   rgba=(0.6, 0.6, 0.6, 1.0)) -> mujoco.MjsGeom:
+        g = b.add_geom(name=name, type=gtype, size=list(size), pos=list(pos), rgba=list(rgba))
+        g.contype, g.conaffinity, g.condim, g.priority = _ROBOT_CONTYPE, _ROBOT_CONAFFINITY, 3, 0
+        g.solref, g.solimp, g.group = solref, solimp, 0
+        return g
+
+    # ---- robot: free base, primitive geometry, sites
+    base = body(desc.base_link)
+    base.add_freejoint(name=ROOT_JOINT)
+    robot_geom(base, "trunk", mujoco.mjtGeom.mjGEOM_BOX, [0.5 * s for s in p.trunk_box_m],
+               rgba=(0.25, 0.25, 0.28, 1.0))
+    robot_geom(body(PLATE_LINK), "plate", mujoco.mjtGeom.mjGEOM_BOX,
+               [0.5 * s for s in desc.plate.size_m], rgba=(0.85, 0.55, 0.15, 1.0))
+    for foot in desc.foot_frames:
+        fb = body(foot)
+        robot_geom(fb, f"{foot}_sphere", mujoco.mjtGeom.mjGEOM_SPHERE,
+                   [desc.foot_radius_m, 0, 0], rgba=(0.1, 0.1, 0.1, 1.0))
+        fb.add_site(name=f"{foot}_site", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                    size=[desc.foot_radius_m + p.touch_margin_m, 0, 0], rgba=[0, 0, 0, 0])
+    for frame in (EE_FRAME, PLATE_FACE_FRAME, PLATE_EDGE_FRAME):
+        body(frame).add_site(name=f"{frame}_site", size=[0.005, 0, 0], rgba=[1, 0, 0, 1])
+    body(IMU_LINK).add_site(name="imu_site", size=[0.005, 0, 0], rgba=[0, 1, 0, 1])
+    _add_visual_capsules(spec, base)
+
+    # ---- joints and actuators (Pinocchio tree order)
+    for name in robot.joint_order.actuated:
+        j = spec.joint(name)
+        if j is None:
+            raise TwinBuildError(f"joint '{name}' is missing from the imported URDF")
+        arm = name.startswith("nero_")
+        # MuJoCo 4 damping is (linear, polynomial terms...): linear only.
+        j.damping = [p.arm_damping_Nms_per_rad if arm else p.leg_damping_Nms_per_rad, 0.0, 0.0]
+        j.armature = p.arm_armature_kgm2 if arm else p.leg_armature_kgm2
+        j.frictionloss = 0.0
+        limit = float(robot.model.effortLimit[robot.v_index(name)])
+        if not limit > 0:
+            raise TwinBuildError(f"joint '{name}': URDF effort limit must be > 0, got {limit}")
+        a = spec.add_actuator(name=f"{name}_motor", target=name,
+                              trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a.set_to_motor()
+        a.gear = [1.0, 0, 0, 0, 0, 0]
+        a.ctrlrange = [-limit, limit]
+        a.forcerange = [-limit, limit]
+        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+
+    # ---- sensors
+    S, O = mujoco.mjtSensor, mujoco.mjtObj
+    for sname, stype, site in (("ee_force", S.mjSENS_FORCE, "ee_site"),
+                               ("ee_torque", S.mjSENS_TORQUE, "ee_site"),
+                               ("imu_quat", S.mjSENS_FRAMEQUAT, "imu_site"),
+                               ("imu_gyro", S.mjSENS_GYRO, "imu_site"),
+                               ("imu_acc", S.mjSENS_ACCELEROMETER, "imu_site")):
+        spec.add_sensor(name=sname, type=stype, objtype=O.mjOBJ_SITE, objname=site)
+    for foot in desc.foot_frames:
+        spec.add_sensor(name=f"{foot}_touch", type=S.mjSENS_TOUCH, objtype=O.mjOBJ_SITE,
+                        objname=f"{foot}_site")
+
+    # ---- environment
+    wb = spec.worldbody
+
+    def env_geom(name: str, gtype: mujoco.mjtGeom, size, pos, mu: float,
+                 rgba) -> mujoco.MjsGeom:
+        g = wb.add_geom(name=name, type=gtype, size=list(size), pos=list(pos), rgba=list(rgba))
+        g.contype, g.conaffinity, g.condim, g.priority = _ENV_CONTYPE, _ENV_CONAFFINITY, 3, 1
+        g.friction = [mu, 0.005, 0.0001]
+        g.solref, g.solimp = solref, solimp
+        return g
+
+    env_geom("ground", mujoco.mjtGeom.mjGEOM_PLANE, [p.ground_size_m, p.ground_size_m, 0.05],
+             [0, 0, 0], scene.ground_mu, (0.55, 0.6, 0.55, 1.0))
+    colours = {"vertical_plane": (0.7, 0.7, 0.75, 1.0), "horizontal_top": (0.55, 0.4, 0.3, 1.0),
+               "horizontal_bar": (0.4, 0.45, 0.6, 1.0)}
+    for s in scene.surfaces:
+        centre, half = _surface_box(s, p)
+        mu = s.mu_static if support_friction == "static" else s.mu_kinetic
+        env_geom(f"surface_{s.name}", mujoco.mjtGeom.mjGEOM_BOX, half, centre, mu,
+                 colours[s.kind])
+        if s.kind == "horizontal_top":  # pedestal under the far part of the top
+            y0 = centre[1] - half[1] + p.table_pedestal_setback_m
+            y1 = centre[1] + half[1]
+            zt = centre[2] - half[2]
+            env_geom(f"surface_{s.name}_pedestal", mujoco.mjtGeom.mjGEOM_BOX,
+                     [half[0], 0.5 * (y1 - y0), 0.5 * zt], [centre[0], 0.5 * (y0 + y1), 0.5 * zt],
+                     mu, colours[s.kind])
+        if s.kind == "horizontal_bar":  # posts beyond the ends, for looks only
+            r = 0.5 * s.params["face_height_m"] * 0.6
+            for x in (centre[0] - half[0] - r, centre[0] + half[0] + r):
+                g = wb.add_geom(name=f"surface_{s.name}_post_{'a' if x < centre[0] else 'b'}",
+                                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                                fromto=[x, centre[1], 0.0, x, centre[1], centre[2] + half[2]],
+                                size=[r, 0, 0], rgba=list(colours[s.kind]))
+                g.contype = g.conaffinity = 0
+                g.group = 1
+    log.debug("twin spec built: %d surfaces, support friction %s", len(scene.surfaces),
+              support_friction)
+    return spec
+
+
+def _add_visual_capsules(spec: mujoco.MjSpec, base: mujoco.MjsBody) -> None:
+    """Non-colliding capsules along the leg and arm links, for looks (group 1)."""
+    radius = {"nero": 0.03, "": 0.018}
+
+    def walk(b: mujoco.MjsBody) -> None:
+        for child in b.bodies:
+            if b is not base and b.name != PLATE_LINK and not child.name.endswith("_rotor"):
+                offset = np.asarray(child.pos, dtype=float)
+                if np.linalg.norm(offset) > 0.02:
+                    r = radius["nero"] if b.name.startswith("nero") else radius[""]
+                    g = b.add_geom(name=f"{b.name}_to_{child.name}_visual",
+                                   type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                                   fromto=[0, 0, 0, *offset.tolist()], size=[r, 0, 0],
+                                   rgba=[0.75, 0.75, 0.78, 1.0])
+                    g.contype = g.conaffinity = 0
+                    g.group = 1
+            walk(child)
+
+    walk(base)
+
+
+def build_twin_model(robot: RobotModel | None = None, scene: Scene | None = None, *,
+                     support_friction: SupportFriction = "static",
+                     timestep_s: float = TIMESTEP_S,
+                     params: TwinParams | None = None) -> TwinModel:
+    """Compile :func:`build_twin_spec` and resolve the index maps (same arguments)."""
+    robot = robot if robot is not None else load_robot()
+    scene = scene if scene is not None else load_scene()
+    spec = build_twin_spec(robot, scene, support_friction=support_friction,
+                           timestep_s=timestep_s, params=params)
+    m = spec.compile()
+    O = mujoco.mjtObj
+
+    def oid(kind: mujoco.mjtObj, name: str) -> int:
+        i = mujoco.mj_name2id(m, kind, name)
+        if i < 0:
+            raise TwinBuildError(f"compiled twin lacks {kind.name} '{name}'")
+        return int(i)
+
+    def ro(a) -> np.ndarray:
+        arr = np.array(a, dtype=int)
+        arr.setflags(write=False)
+        return arr
+
+    names = robot.joint_order.actuated
+    root = oid(O.mjOBJ_JOINT, ROOT_JOINT)
+    jids = [oid(O.mjOBJ_JOINT, n) for n in names]
+    qadr = [int(m.jnt_qposadr[j]) for j in jids]
+    dadr = [int(m.jnt_dofadr[j]) for j in jids]
+    # The conventions module assumes Pinocchio's layout: base first, then the tree order.
+    pin_qadr = [robot.q_index(n) for n in names]
+    pin_vadr = [robot.v_index(n) for n in names]
+    if (m.nq, m.nv) != (robot.nq, robot.nv) or m.jnt_qposadr[root] != 0 or m.jnt_dofadr[root] != 0 \
+            or qadr != pin_qadr or dadr != pin_vadr:
+        raise TwinBuildError("MuJoCo joint layout differs from Pinocchio's tree order")
+    body_ipos_ee = m.body_ipos[oid(O.mjOBJ_BODY, EE_FRAME)]
+    if np.any(body_ipos_ee != 0):
+        raise TwinBuildError("the ee body must have its inertial frame at its origin")
+    slices = {}
+    for k in range(m.nsensor):
+        adr, dim = int(m.sensor_adr[k]), int(m.sensor_dim[k])
+        slices[mujoco.mj_id2name(m, O.mjOBJ_SENSOR, k)] = slice(adr, adr + dim)
+    feet = robot.description.foot_frames
+    frames = (BASE_FRAME, *feet, EE_FRAME, PLATE_FACE_FRAME, PLATE_EDGE_FRAME, PLATE_LINK, IMU_LINK)
+    tm = TwinModel(
+        model=m,
+        support_friction=support_friction,
+        joint_names=tuple(names),
+        base_qpos_adr=int(m.jnt_qposadr[root]),
+        base_qvel_adr=int(m.jnt_dofadr[root]),
+        joint_ids=ro(jids),
+        joint_qpos_adr=ro(qadr),
+        joint_dof_adr=ro(dadr),
+        actuator_ids=ro([oid(O.mjOBJ_ACTUATOR, f"{n}_motor") for n in names]),
+        torque_limit_Nm=np.array([robot.model.effortLimit[v] for v in pin_vadr]),
+        foot_names=tuple(feet),  # type: ignore[arg-type]
+        foot_body_ids=ro([oid(O.mjOBJ_BODY, f) for f in feet]),
+        foot_geom_ids=ro([oid(O.mjOBJ_GEOM, f"{f}_sphere") for f in feet]),
+        foot_site_ids=ro([oid(O.mjOBJ_SITE, f"{f}_site") for f in feet]),
+        base_body_id=oid(O.mjOBJ_BODY, robot.description.base_link),
+        trunk_geom_id=oid(O.mjOBJ_GEOM, "trunk"),
+        plate_geom_id=oid(O.mjOBJ_GEOM, "plate"),
+        ee_body_id=oid(O.mjOBJ_BODY, EE_FRAME),
+        ee_site_id=oid(O.mjOBJ_SITE, "ee_site"),
+        imu_site_id=oid(O.mjOBJ_SITE, "imu_site"),
+        ground_geom_id=oid(O.mjOBJ_GEOM, "ground"),
+        surface_geom_ids=MappingProxyType(
+            {s.name: oid(O.mjOBJ_GEOM, f"surface_{s.name}") for s in scene.surfaces}),
+        sensor_slices=MappingProxyType(slices),
+        frame_body_ids=MappingProxyType({f: oid(O.mjOBJ_BODY, f) for f in frames}),
+    )
+    tm.torque_limit_Nm.setflags(write=False)
+    log.info("twin compiled: nq=%d nv=%d nu=%d nbody=%d ngeom=%d, dt=%.4g s, support friction %s",
+             m.nq, m.nv, m.nu, m.nbody, m.ngeom, m.opt.timestep, support_friction)
+    return tm
