@@ -1,0 +1,91 @@
+// Exact evaluation of candidates: T1 screening and the directional LPs of SPEC §5, batched
+// over candidates and run on several threads (one WholeBodyLp + LP solver per thread).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <pinocchio/multibody/model.hpp>
+
+#include "ctcs/capability/whole_body_lp.hpp"
+#include "ctcs/lp/dense_lp.hpp"
+
+namespace ctcs::capability {
+
+/// Status codes of one LP in an evaluation (int8 in the output arrays).
+enum class EvalStatus : std::int8_t {
+  kNotEvaluated = -1,
+  kOptimal = 0,
+  kInfeasible = 1,
+  kUnbounded = 2,
+  kIterationLimit = 3,
+  kCapped = 4,                ///< optimal at t = t_max (an unbounded direction, reported at its cap)
+  kInfeasibleAtAssembly = 5,  ///< a required joint rate alone breaks a joint limit
+};
+
+/// One candidate's support (or ground-only when present = false).
+struct CandidateSupport {
+  SupportData support;
+};
+
+struct BatchRequest {
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> q;  ///< (N, nq)
+  std::vector<SupportData> supports;  ///< (N,)
+  TaskData task;
+  std::vector<unsigned> phases;       ///< stance masks, bit i = foot i (FL, FR, RL, RR)
+  bool screen_only = false;           ///< T1 only
+  int threads = 2;
+};
+
+struct BatchResult {
+  int num_candidates = 0, num_phases = 0, num_lps = 0;
+  std::vector<std::int8_t> status;  ///< (N, P, L)
+  std::vector<double> value;        ///< (N, P, L): t (reserve) of directional LPs, 0 for T1
+  std::vector<double> margin;       ///< (N, P, L): nondegeneracy margin of the optimal basis
+  std::vector<std::int32_t> iterations;  ///< (N, P, L)
+  long long lp_solves = 0;
+  double seconds = 0.0;             ///< wall time [s]
+};
+
+/// The primal–dual pair of one LP, for sensitivities.
+struct LpPair {
+  EvalStatus status = EvalStatus::kNotEvaluated;
+  double value = 0.0;
+  double margin = 0.0;
+  Eigen::VectorXd x, y, z;
+  lp::LpProblem problem;
+};
+
+class Evaluator {
+ public:
+  Evaluator(const std::string& urdf_path, const LpLimits& limits);
+
+  const std::vector<LpSpec>& lps(bool walking) const { return walking ? lps_walk_ : lps_stick_; }
+
+  /// Evaluate a batch (GIL-free, multi-threaded).
+  BatchResult evaluate(const BatchRequest& request) const;
+
+  /// Solve one LP of one candidate and return its primal–dual pair and data.
+  LpPair solve_one(const Eigen::VectorXd& q, const SupportData& support, const TaskData& task,
+                   unsigned stance, const LpSpec& spec) const;
+
+  /// d(reserve t*)/dq (nv,) for one LP at its optimal pair, as the derivative of the LP's
+  /// Lagrangian in q with the pair held fixed (central differences of the assembled data
+  /// along q ⊕ h e_k, the row set frozen at q). Tangent-space coordinates (nv,).
+  Eigen::VectorXd dreserve_dq(const Eigen::VectorXd& q, const SupportData& support,
+                              const TaskData& task, unsigned stance, const LpSpec& spec,
+                              const LpPair& pair, double h = 1e-6) const;
+
+  const pinocchio::Model& model() const { return model_; }
+  const LpLimits& limits() const { return limits_; }
+
+ private:
+  pinocchio::Model model_;
+  LpLimits limits_;
+  std::vector<LpSpec> lps_stick_, lps_walk_;
+};
+
+}  // namespace ctcs::capability

@@ -1,0 +1,146 @@
+// The whole-body LP of one candidate and one stance phase (SPEC §5, docs/formulation.md).
+//
+// Quasi-static dynamics at the candidate configuration q, with the joint rows used to
+// eliminate the torques u and the stance / base / end-effector velocity constraints used to
+// eliminate the leg joint rates. Contact forces are world-aligned; the free-flyer velocity is
+// Pinocchio's (base-frame linear and angular). Three LP shapes share one assembler:
+//
+//   kStatic   T1 feasibility and the 12 wrench LPs (joint rates fixed to those implied by the
+//             stance and the required base velocity; no arm or base-rotation motion);
+//   kMobility the 2 mobility LPs (base velocity v_b^d + t·(±d), the stance legs' rates follow);
+//   kReach    the 6 reach LPs (base angular velocity and arm joint rates are variables).
+//
+// Columns, in order (each group present only where it applies):
+//   per stance foot  [px, mx, py, my, fz]            λ = (px − mx, py − my, fz) [N]
+//   support sticking [fn, p1, m1, p2, m2]            λ_c = fn n + (p1 − m1) t1 + (p2 − m2) t2
+//   support sliding  [fn]                            λ_c = fn (n − μ_k t̂)
+//   trot phases      [a⁺ (6), a⁻ (6)]                a_b = a⁺ − a⁻ (base frame, m/s², rad/s²)
+//   kReach           [ω⁺ (3), ω⁻ (3), q̇a⁺ (7), q̇a⁻ (7)]  base angular rate, arm joint rates
+//   t                (last column)
+// The ± splits carry a tiny cost ε, which makes the optimum generically unique (ε·‖·‖₁).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/model.hpp>
+
+#include "ctcs/lp/dense_lp.hpp"
+
+namespace ctcs::capability {
+
+/// LP limits and secondary costs (configs/ctcs.yaml, section lp).
+struct LpLimits {
+  double ground_mu = 0.6;              ///< μ_g, foot–ground
+  double foot_force_min_N = 5.0;
+  double foot_force_max_N = 300.0;
+  double support_force_max_N = 300.0;
+  double base_lin_accel_max_mps2 = 0.5;
+  double base_ang_accel_max_radps2 = 3.0;
+  double epsilon_per_N = 1e-6;         ///< ε on contact forces [1/N]
+  double epsilon_velocity = 1e-6;      ///< ε on base/arm rates [1/(rad/s)]
+  double epsilon_accel = 1e-6;         ///< ε on base accelerations [1/(m/s²)]
+  double t_max_wrench_N = 1000.0;
+  double t_max_reach_m = 1.0;
+  double t_max_mobility_mps = 1.0;
+};
+
+/// The task as the LP needs it (SPEC §3).
+struct TaskData {
+  bool walking = false;
+  Eigen::Matrix<double, 6, 1> ee_wrench = Eigen::Matrix<double, 6, 1>::Zero();  ///< w_e^d [N, N·m]
+  Eigen::Vector3d base_velocity = Eigen::Vector3d::Zero();  ///< v_b^d, world [m/s]
+  Eigen::Matrix3d R_T = Eigen::Matrix3d::Identity();         ///< task frame, rows = axes
+  double ell_w_m = 0.1;
+  double tau_s = 0.5;
+};
+
+/// The support contact of a candidate (or none: ground-only).
+struct SupportData {
+  bool present = true;
+  int robot_point = 0;                    ///< 0 plate_face, 1 plate_edge
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();  ///< n_Π, toward the robot
+  double mu_static = 0.5;
+  double mu_kinetic = 0.3;
+};
+
+enum class LpShape : std::int8_t { kStatic = 0, kMobility = 1, kReach = 2 };
+enum class LpKind : std::int8_t { kFeasibility = 0, kWrench = 1, kReach = 2, kMobility = 3 };
+
+/// One LP of the set: kind, axis j (wrench 0..5, reach 0..2, mobility 0), sign ±1.
+struct LpSpec {
+  LpKind kind = LpKind::kFeasibility;
+  int axis = 0;
+  int sign = 1;
+  LpShape shape() const {
+    return kind == LpKind::kReach ? LpShape::kReach
+           : kind == LpKind::kMobility ? LpShape::kMobility
+                                       : LpShape::kStatic;
+  }
+};
+
+/// The LPs evaluated per phase: T1, 12 wrench, 6 reach, (walking) 2 mobility.
+std::vector<LpSpec> lp_set(bool walking);
+
+/// Kinematic and dynamic quantities of one configuration (filled by WholeBodyLp::prepare).
+struct Kinematics {
+  Eigen::VectorXd q;                         ///< (nq,)
+  Eigen::VectorXd g;                         ///< g(q) (nv,)
+  Eigen::MatrixXd M_base;                    ///< M(q)[:, 0:6] (nv, 6)
+  std::array<Eigen::Matrix<double, 3, Eigen::Dynamic>, 4> J_foot;  ///< (3, nv), LWA
+  Eigen::Matrix<double, 3, Eigen::Dynamic> J_support;              ///< (3, nv), LWA
+  Eigen::Matrix<double, 6, Eigen::Dynamic> J_ee;                   ///< (6, nv), LWA
+  Eigen::Matrix3d R_base;                    ///< base orientation (world ← base)
+  Eigen::Vector3d r_support;                 ///< p_c − p_base, world [m]
+};
+
+/// Row-selection state frozen at an anchor so finite differences assemble the same rows.
+struct RowMask {
+  std::vector<std::int8_t> position_rows;  ///< per joint: bit0 lower row, bit1 upper row
+  bool frozen = false;
+};
+
+/// Status of an assembled LP: kOk, or infeasible already at assembly (a joint whose required
+/// rate alone breaks its speed–torque envelope or its position horizon).
+enum class AssemblyStatus : std::int8_t { kOk = 0, kInfeasibleAtAssembly = 1 };
+
+class WholeBodyLp {
+ public:
+  /// model: the composite robot; joint limits come from it (position, effort, velocity).
+  WholeBodyLp(const pinocchio::Model& model, const LpLimits& limits);
+
+  /// Kinematics at q for the given support frame (robot_point 0/1).
+  void prepare(const Eigen::VectorXd& q, int robot_point, bool need_mass_matrix,
+               Kinematics& kin);
+
+  /// Assemble one LP. stance: bit i set = foot i (FL, FR, RL, RR) in stance.
+  /// trot: base acceleration variables present. mask: position rows (built when not frozen).
+  AssemblyStatus build(const Kinematics& kin, const TaskData& task, const SupportData& support,
+                       unsigned stance, bool trot, const LpSpec& spec, RowMask& mask,
+                       lp::LpProblem& out) const;
+
+  /// Cap of t for this LP [N scaled, m, m/s].
+  double t_max(const TaskData& task, const LpSpec& spec) const;
+
+  int nv() const { return nv_; }
+  const LpLimits& limits() const { return limits_; }
+  const pinocchio::Model& model() const { return model_; }
+
+ private:
+  const pinocchio::Model& model_;
+  mutable pinocchio::Data data_;
+  LpLimits limits_;
+  int nv_ = 0;
+  std::array<pinocchio::FrameIndex, 4> foot_frames_{};
+  std::array<pinocchio::FrameIndex, 2> support_frames_{};
+  pinocchio::FrameIndex ee_frame_ = 0;
+  std::array<std::array<int, 3>, 4> leg_v_{};  ///< v indices of each leg's 3 joints
+  std::array<int, 7> arm_v_{};                 ///< v indices of the arm joints
+  Eigen::VectorXd q_lo_, q_hi_, u_max_, qd_max_;  ///< per actuated joint (nv − 6)
+};
+
+}  // namespace ctcs::capability

@@ -1,0 +1,405 @@
+#include "ctcs/capability/whole_body_lp.hpp"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <Eigen/LU>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+
+namespace ctcs::capability {
+
+namespace {
+
+constexpr const char* kFootFrames[4] = {"FL_foot", "FR_foot", "RL_foot", "RR_foot"};
+constexpr const char* kLegPrefix[4] = {"FL", "FR", "RL", "RR"};
+constexpr const char* kSupportFrames[2] = {"plate_face", "plate_edge"};
+constexpr double kInf = lp::kInf;
+constexpr int kFootCols = 5;
+constexpr double kOmegaBound_radps = 10.0;  // |ω| per axis in reach LPs (never binding in practice)
+
+pinocchio::FrameIndex frame(const pinocchio::Model& m, const std::string& name) {
+  if (!m.existFrame(name)) throw std::invalid_argument("model lacks frame '" + name + "'");
+  return m.getFrameId(name);
+}
+
+int v_index(const pinocchio::Model& m, const std::string& joint) {
+  if (!m.existJointName(joint)) throw std::invalid_argument("model lacks joint '" + joint + "'");
+  return m.joints[m.getJointId(joint)].idx_v();
+}
+
+/// Two unit vectors spanning the plane orthogonal to r (smooth in r away from r ∥ z).
+void orthonormal_pair(const Eigen::Vector3d& r, Eigen::Vector3d& e1, Eigen::Vector3d& e2) {
+  const Eigen::Vector3d rh = r.normalized();
+  Eigen::Vector3d a = rh.cross(Eigen::Vector3d::UnitZ());
+  if (a.norm() < 0.1) a = rh.cross(Eigen::Vector3d::UnitX());
+  e1 = a.normalized();
+  e2 = rh.cross(e1);
+}
+
+/// Tangent basis (t1, t2) of a surface with normal n: t1 along world x projected.
+void tangent_pair(const Eigen::Vector3d& n, Eigen::Vector3d& t1, Eigen::Vector3d& t2) {
+  Eigen::Vector3d x = Eigen::Vector3d::UnitX() - n.x() * n;
+  if (x.norm() < 1e-6) x = Eigen::Vector3d::UnitY() - n.y() * n;
+  t1 = x.normalized();
+  t2 = n.cross(t1);
+}
+
+}  // namespace
+
+std::vector<LpSpec> lp_set(bool walking) {
+  std::vector<LpSpec> out;
+  out.push_back({LpKind::kFeasibility, 0, 1});
+  for (int j = 0; j < 6; ++j)
+    for (int s : {1, -1}) out.push_back({LpKind::kWrench, j, s});
+  for (int j = 0; j < 3; ++j)
+    for (int s : {1, -1}) out.push_back({LpKind::kReach, j, s});
+  if (walking)
+    for (int s : {1, -1}) out.push_back({LpKind::kMobility, 0, s});
+  return out;
+}
+
+WholeBodyLp::WholeBodyLp(const pinocchio::Model& model, const LpLimits& limits)
+    : model_(model), data_(model), limits_(limits), nv_(model.nv) {
+  if (nv_ != 25) throw std::invalid_argument("WholeBodyLp: expected the composite robot (nv 25)");
+  for (int i = 0; i < 4; ++i) {
+    foot_frames_[i] = frame(model, kFootFrames[i]);
+    const std::string p = kLegPrefix[i];
+    leg_v_[i] = {v_index(model, p + "_hip_joint"), v_index(model, p + "_thigh_joint"),
+                 v_index(model, p + "_calf_joint")};
+  }
+  for (int i = 0; i < 2; ++i) support_frames_[i] = frame(model, kSupportFrames[i]);
+  ee_frame_ = frame(model, "ee");
+  for (int i = 0; i < 7; ++i) arm_v_[i] = v_index(model, "nero_joint" + std::to_string(i + 1));
+  const int na = nv_ - 6;
+  q_lo_.resize(na);
+  q_hi_.resize(na);
+  u_max_.resize(na);
+  qd_max_.resize(na);
+  for (pinocchio::JointIndex j = 2; j < static_cast<pinocchio::JointIndex>(model.njoints); ++j) {
+    const int iq = model.joints[j].idx_q(), iv = model.joints[j].idx_v();
+    q_lo_[iv - 6] = model.lowerPositionLimit[iq];
+    q_hi_[iv - 6] = model.upperPositionLimit[iq];
+    u_max_[iv - 6] = model.effortLimit[iv];
+    qd_max_[iv - 6] = model.velocityLimit[iv];
+  }
+}
+
+void WholeBodyLp::prepare(const Eigen::VectorXd& q, int robot_point, bool need_mass_matrix,
+                          Kinematics& kin) {
+  if (q.size() != model_.nq) throw std::invalid_argument("prepare: q must have size nq");
+  if (!q.allFinite()) throw std::invalid_argument("prepare: q has NaN or inf");
+  if (robot_point < 0 || robot_point > 1) throw std::invalid_argument("prepare: robot_point 0/1");
+  kin.q = q;
+  pinocchio::computeJointJacobians(model_, data_, q);
+  pinocchio::updateFramePlacements(model_, data_);
+  Eigen::Matrix<double, 6, Eigen::Dynamic> J6(6, nv_);
+  for (int i = 0; i < 4; ++i) {
+    J6.setZero();
+    pinocchio::getFrameJacobian(model_, data_, foot_frames_[i], pinocchio::LOCAL_WORLD_ALIGNED, J6);
+    kin.J_foot[i] = J6.topRows<3>();
+  }
+  J6.setZero();
+  const auto sf = support_frames_[robot_point];
+  pinocchio::getFrameJacobian(model_, data_, sf, pinocchio::LOCAL_WORLD_ALIGNED, J6);
+  kin.J_support = J6.topRows<3>();
+  kin.J_ee.setZero(6, nv_);
+  pinocchio::getFrameJacobian(model_, data_, ee_frame_, pinocchio::LOCAL_WORLD_ALIGNED, kin.J_ee);
+  kin.R_base = data_.oMi[1].rotation();
+  kin.r_support = data_.oMf[sf].translation() - data_.oMi[1].translation();
+  kin.g = pinocchio::computeGeneralizedGravity(model_, data_, q);
+  if (need_mass_matrix) {
+    pinocchio::crba(model_, data_, q);
+    kin.M_base.resize(nv_, 6);
+    for (int i = 0; i < nv_; ++i)
+      for (int j = 0; j < 6; ++j) kin.M_base(i, j) = i <= j ? data_.M(i, j) : data_.M(j, i);
+  } else {
+    kin.M_base.setZero(nv_, 6);
+  }
+}
+
+double WholeBodyLp::t_max(const TaskData& task, const LpSpec& spec) const {
+  switch (spec.kind) {
+    case LpKind::kFeasibility: return 0.0;
+    case LpKind::kWrench: return limits_.t_max_wrench_N;
+    case LpKind::kReach: return limits_.t_max_reach_m;
+    case LpKind::kMobility:
+      return spec.sign > 0 ? limits_.t_max_mobility_mps
+                           : std::min(limits_.t_max_mobility_mps, task.base_velocity.norm());
+  }
+  return 0.0;
+}
+
+AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
+                                  const SupportData& support, unsigned stance, bool trot,
+                                  const LpSpec& spec, RowMask& mask, lp::LpProblem& out) const {
+  const int nv = nv_, na = nv_ - 6;
+  const LpShape shape = spec.shape();
+  const bool reach = shape == LpShape::kReach;
+  const bool sliding = task.walking;  // walking tasks slide along the support, sticking hold it
+
+  // ---------------------------------------------------------------- column layout
+  int n = 0;
+  std::array<int, 4> foot_col{-1, -1, -1, -1};
+  for (int i = 0; i < 4; ++i)
+    if (stance & (1u << i)) { foot_col[i] = n; n += kFootCols; }
+  const int sup_col = support.present ? n : -1;
+  if (support.present) n += sliding ? 1 : 5;
+  const int acc_col = trot ? n : -1;
+  if (trot) n += 12;
+  const int om_col = reach ? n : -1;
+  if (reach) n += 6;
+  const int arm_col = reach ? n : -1;
+  if (reach) n += 14;
+  const int t_col = n++;
+
+  // Generalized force per unit of each column: G (nv, n); joint rates per column: Q (na, n).
+  Eigen::MatrixXd G = Eigen::MatrixXd::Zero(nv, n);
+  Eigen::MatrixXd Q = Eigen::MatrixXd::Zero(na, n);
+  Eigen::VectorXd c = Eigen::VectorXd::Zero(n), lo = Eigen::VectorXd::Zero(n),
+                  hi = Eigen::VectorXd::Constant(n, kInf);
+
+  const double mu_g = limits_.ground_mu / std::sqrt(2.0);
+  for (int i = 0; i < 4; ++i) {
+    if (foot_col[i] < 0) continue;
+    const int k = foot_col[i];
+    const auto& J = kin.J_foot[i];
+    G.col(k + 0) = J.row(0).transpose();
+    G.col(k + 1) = -J.row(0).transpose();
+    G.col(k + 2) = J.row(1).transpose();
+    G.col(k + 3) = -J.row(1).transpose();
+    G.col(k + 4) = J.row(2).transpose();
+    c.segment(k, 5).setConstant(limits_.epsilon_per_N);
+    lo[k + 4] = limits_.foot_force_min_N;
+    hi[k + 4] = limits_.foot_force_max_N;
+  }
+  Eigen::Vector3d t1, t2, slide_dir = Eigen::Vector3d::Zero();
+  tangent_pair(support.normal, t1, t2);
+  if (support.present) {
+    const auto& Jc = kin.J_support;
+    if (sliding) {
+      slide_dir = task.base_velocity.normalized();
+      G.col(sup_col) = Jc.transpose() * (support.normal - support.mu_kinetic * slide_dir);
+      c[sup_col] = limits_.epsilon_per_N;
+      hi[sup_col] = limits_.support_force_max_N;
+    } else {
+      G.col(sup_col + 0) = Jc.transpose() * support.normal;
+      G.col(sup_col + 1) = Jc.transpose() * t1;
+      G.col(sup_col + 2) = -Jc.transpose() * t1;
+      G.col(sup_col + 3) = Jc.transpose() * t2;
+      G.col(sup_col + 4) = -Jc.transpose() * t2;
+      c.segment(sup_col, 5).setConstant(limits_.epsilon_per_N);
+      hi[sup_col] = limits_.support_force_max_N;
+    }
+  }
+  if (trot) {
+    for (int k = 0; k < 6; ++k) {
+      G.col(acc_col + k) = -kin.M_base.col(k);
+      G.col(acc_col + 6 + k) = kin.M_base.col(k);
+      const double amax = k < 3 ? limits_.base_lin_accel_max_mps2 : limits_.base_ang_accel_max_radps2;
+      hi[acc_col + k] = hi[acc_col + 6 + k] = amax;
+    }
+    c.segment(acc_col, 12).setConstant(limits_.epsilon_accel);
+  }
+
+  // Joint rates: stance legs follow the base, swing legs and (non-reach) arm are still.
+  const Eigen::Vector3d v_lin = kin.R_base.transpose() * task.base_velocity;  // base frame
+  Eigen::Vector3d d_lin = Eigen::Vector3d::Zero();                           // mobility, per t
+  if (spec.kind == LpKind::kMobility)
+    d_lin = kin.R_base.transpose() * (spec.sign * task.base_velocity.normalized());
+  Eigen::VectorXd qd0 = Eigen::VectorXd::Zero(na), qdt = Eigen::VectorXd::Zero(na);
+  std::array<Eigen::Matrix3d, 4> leg_inv;
+  for (int i = 0; i < 4; ++i) {
+    if (!(stance & (1u << i))) continue;
+    Eigen::Matrix3d Jl;
+    for (int a = 0; a < 3; ++a) Jl.col(a) = kin.J_foot[i].col(leg_v_[i][a]);
+    leg_inv[i] = Jl.inverse();
+    const Eigen::Vector3d r0 = -leg_inv[i] * (kin.J_foot[i].leftCols<3>() * v_lin);
+    const Eigen::Vector3d rt = -leg_inv[i] * (kin.J_foot[i].leftCols<3>() * d_lin);
+    for (int a = 0; a < 3; ++a) {
+      qd0[leg_v_[i][a] - 6] = r0[a];
+      qdt[leg_v_[i][a] - 6] = rt[a];
+    }
+    if (reach) {
+      const Eigen::Matrix3d Rw = -leg_inv[i] * kin.J_foot[i].middleCols<3>(3);
+      for (int a = 0; a < 3; ++a)
+        for (int k = 0; k < 3; ++k) {
+          Q(leg_v_[i][a] - 6, om_col + k) = Rw(a, k);
+          Q(leg_v_[i][a] - 6, om_col + 3 + k) = -Rw(a, k);
+        }
+    }
+  }
+  if (reach) {
+    for (int k = 0; k < 3; ++k) {
+      hi[om_col + k] = hi[om_col + 3 + k] = kOmegaBound_radps;
+    }
+    c.segment(om_col, 6).setConstant(limits_.epsilon_velocity);
+    for (int a = 0; a < 7; ++a) {
+      Q(arm_v_[a] - 6, arm_col + a) = 1.0;
+      Q(arm_v_[a] - 6, arm_col + 7 + a) = -1.0;
+      hi[arm_col + a] = hi[arm_col + 7 + a] = qd_max_[arm_v_[a] - 6];
+    }
+    c.segment(arm_col, 14).setConstant(limits_.epsilon_velocity);
+  }
+
+  // The t column.
+  Eigen::Matrix<double, 6, 1> d_w = Eigen::Matrix<double, 6, 1>::Zero();
+  Eigen::Vector3d d_reach = Eigen::Vector3d::Zero();
+  if (spec.kind == LpKind::kWrench) {
+    if (spec.axis < 3) d_w.head<3>() = spec.sign * task.R_T.row(spec.axis).transpose();
+    else d_w.tail<3>() = spec.sign * task.ell_w_m * task.R_T.row(spec.axis - 3).transpose();
+    G.col(t_col) = kin.J_ee.transpose() * d_w;
+  } else if (spec.kind == LpKind::kReach) {
+    d_reach = spec.sign * task.R_T.row(spec.axis).transpose();
+  } else if (spec.kind == LpKind::kMobility) {
+    Q.col(t_col) = qdt;
+  }
+  c[t_col] = spec.kind == LpKind::kFeasibility ? 0.0 : -1.0;
+  hi[t_col] = t_max(task, spec);
+
+  // ---------------------------------------------------------------- rows
+  const Eigen::VectorXd tau_task = kin.J_ee.transpose() * task.ee_wrench;
+  const Eigen::VectorXd u0 = (kin.g - tau_task).tail(na);  // u = u0 − G_j x
+
+  // Count rows.
+  std::vector<int> env_rows(na);
+  for (int k = 0; k < na; ++k) {
+    const bool moving = Q.row(k).cwiseAbs().maxCoeff() > 0.0;
+    env_rows[k] = moving ? 4 : 2;
+  }
+  if (!mask.frozen) {
+    mask.position_rows.assign(na, 0);
+    for (int k = 0; k < na; ++k) {
+      const bool moving = Q.row(k).cwiseAbs().maxCoeff() > 0.0;
+      if (!moving) continue;
+      const double qk = kin.q[k + 7];
+      if ((qk - q_lo_[k]) / task.tau_s < qd_max_[k]) mask.position_rows[k] |= 1;
+      if ((q_hi_[k] - qk) / task.tau_s < qd_max_[k]) mask.position_rows[k] |= 2;
+    }
+  }
+  int m = 6;
+  const int n_sup_vel = reach && support.present ? (sliding ? 1 : 2) : 0;
+  m += n_sup_vel + (reach ? 3 : 0);
+  int n_fric = 0;
+  for (int i = 0; i < 4; ++i)
+    if (foot_col[i] >= 0) n_fric += 2;
+  if (support.present && !sliding) n_fric += 2;
+  m += n_fric;
+  for (int k = 0; k < na; ++k) m += env_rows[k] + (mask.position_rows[k] ? 1 : 0);
+
+  out.c = c;
+  out.col_lo = lo;
+  out.col_hi = hi;
+  out.A.setZero(m, n);
+  out.row_lo.resize(m);
+  out.row_hi.resize(m);
+  int r = 0;
+  // Base rows of the dynamics: G_b x = g_b − (J_eᵀ w_d)_b.
+  for (int b = 0; b < 6; ++b, ++r) {
+    out.A.row(r) = G.row(b);
+    out.row_lo[r] = out.row_hi[r] = kin.g[b] - tau_task[b];
+  }
+  if (reach) {
+    // Support velocity: sticking, the contact point still (two rows orthogonal to r, the
+    // third is implied as the plate is rigid on the base); sliding, no normal velocity.
+    const Eigen::Matrix3d Jc_w = kin.J_support.middleCols<3>(3);
+    const Eigen::Vector3d vc0 = kin.J_support.leftCols<3>() * v_lin;
+    auto omega_row = [&](const Eigen::Vector3d& dir, double rhs) {
+      const Eigen::RowVector3d a = dir.transpose() * Jc_w;
+      out.A.block(r, om_col, 1, 3) = a;
+      out.A.block(r, om_col + 3, 1, 3) = -a;
+      out.row_lo[r] = out.row_hi[r] = rhs;
+      ++r;
+    };
+    if (support.present) {
+      if (sliding) {
+        omega_row(support.normal, -support.normal.dot(vc0));
+      } else {
+        Eigen::Vector3d e1, e2;
+        orthonormal_pair(kin.r_support, e1, e2);
+        omega_row(e1, -e1.dot(vc0));
+        omega_row(e2, -e2.dot(vc0));
+      }
+    }
+    // End effector: J_e,lin (v_lin, ω, q̇_arm) = v_task + (t/τ) d.
+    const Eigen::Vector3d v_task = task.walking ? task.base_velocity : Eigen::Vector3d::Zero();
+    const Eigen::Vector3d rhs = v_task - kin.J_ee.topLeftCorner<3, 3>() * v_lin;
+    for (int a = 0; a < 3; ++a, ++r) {
+      for (int k = 0; k < 3; ++k) {
+        out.A(r, om_col + k) = kin.J_ee(a, 3 + k);
+        out.A(r, om_col + 3 + k) = -kin.J_ee(a, 3 + k);
+      }
+      for (int j = 0; j < 7; ++j) {
+        out.A(r, arm_col + j) = kin.J_ee(a, arm_v_[j]);
+        out.A(r, arm_col + 7 + j) = -kin.J_ee(a, arm_v_[j]);
+      }
+      out.A(r, t_col) = -d_reach[a] / task.tau_s;
+      out.row_lo[r] = out.row_hi[r] = rhs[a];
+    }
+  }
+  // Friction pyramids (inner, 4 facets): p + m − μ' f_n ≤ 0 per tangent.
+  for (int i = 0; i < 4; ++i) {
+    if (foot_col[i] < 0) continue;
+    const int k = foot_col[i];
+    for (int tdir = 0; tdir < 2; ++tdir, ++r) {
+      out.A(r, k + 2 * tdir) = 1.0;
+      out.A(r, k + 2 * tdir + 1) = 1.0;
+      out.A(r, k + 4) = -mu_g;
+      out.row_lo[r] = -kInf;
+      out.row_hi[r] = 0.0;
+    }
+  }
+  if (support.present && !sliding) {
+    const double mu_s = support.mu_static / std::sqrt(2.0);
+    for (int tdir = 0; tdir < 2; ++tdir, ++r) {
+      out.A(r, sup_col + 1 + 2 * tdir) = 1.0;
+      out.A(r, sup_col + 2 + 2 * tdir) = 1.0;
+      out.A(r, sup_col) = -mu_s;
+      out.row_lo[r] = -kInf;
+      out.row_hi[r] = 0.0;
+    }
+  }
+  // Torque–speed envelope |u_k| + (u_max/q̇_max)|q̇_k| ≤ u_max and position horizon.
+  for (int k = 0; k < na; ++k) {
+    const double cgain = u_max_[k] / qd_max_[k];
+    const Eigen::RowVectorXd Gj = G.row(6 + k);
+    if (env_rows[k] == 2) {
+      const double cap = u_max_[k] - cgain * std::abs(qd0[k]);
+      if (cap < 0.0) return AssemblyStatus::kInfeasibleAtAssembly;
+      // +u: −G_j x ≤ cap − u0;  −u: G_j x ≤ cap + u0
+      out.A.row(r) = -Gj;
+      out.row_lo[r] = -kInf;
+      out.row_hi[r] = cap - u0[k];
+      ++r;
+      out.A.row(r) = Gj;
+      out.row_lo[r] = -kInf;
+      out.row_hi[r] = cap + u0[k];
+      ++r;
+      const double qd_lo = (q_lo_[k] - kin.q[k + 7]) / task.tau_s;
+      const double qd_hi = (q_hi_[k] - kin.q[k + 7]) / task.tau_s;
+      if (qd0[k] < qd_lo || qd0[k] > qd_hi) return AssemblyStatus::kInfeasibleAtAssembly;
+    } else {
+      for (int s1 : {1, -1})
+        for (int s2 : {1, -1}) {
+          out.A.row(r) = -s1 * Gj + s2 * cgain * Q.row(k);
+          out.row_lo[r] = -kInf;
+          out.row_hi[r] = u_max_[k] - s1 * u0[k] - s2 * cgain * qd0[k];
+          ++r;
+        }
+    }
+    if (mask.position_rows[k]) {
+      out.A.row(r) = Q.row(k);
+      const bool low = mask.position_rows[k] & 1, high = mask.position_rows[k] & 2;
+      out.row_lo[r] = low ? (q_lo_[k] - kin.q[k + 7]) / task.tau_s - qd0[k] : -kInf;
+      out.row_hi[r] = high ? (q_hi_[k] - kin.q[k + 7]) / task.tau_s - qd0[k] : kInf;
+      ++r;
+    }
+  }
+  if (r != m) throw std::logic_error("WholeBodyLp::build: row count mismatch");
+  mask.frozen = true;
+  return AssemblyStatus::kOk;
+}
+
+}  // namespace ctcs::capability
