@@ -1,0 +1,376 @@
+#include "ctcs/candidates/realizer.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <exception>
+#include <limits>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <utility>
+
+#include <Eigen/Geometry>
+#include <Eigen/LU>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/multibody/joint/joints.hpp>
+
+namespace ctcs::candidates {
+
+namespace {
+
+constexpr double kUnitTol = 1e-9;
+
+void require(bool ok, const std::string& msg) {
+  if (!ok) throw std::invalid_argument("Realizer: " + msg);
+}
+
+/// Run f(worker, i) for i in [0, n) on `threads` std::threads (dynamic chunks); the first
+/// exception thrown by a worker is rethrown here.
+template <class F>
+void parallel_for(int n, int threads, F&& f) {
+  threads = std::max(1, std::min(threads, n));
+  if (threads == 1) {
+    for (int i = 0; i < n; ++i) f(0, i);
+    return;
+  }
+  constexpr int kChunk = 16;
+  std::atomic<int> next{0};
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  auto work = [&](int worker) {
+    try {
+      for (;;) {
+        const int begin = next.fetch_add(kChunk);
+        if (begin >= n) break;
+        const int end = std::min(n, begin + kChunk);
+        for (int i = begin; i < end; ++i) f(worker, i);
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(error_mutex);
+      if (!error) error = std::current_exception();
+      next.store(n);
+    }
+  };
+  std::vector<std::thread> pool;
+  pool.reserve(threads - 1);
+  for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
+  work(0);
+  for (auto& t : pool) t.join();
+  if (error) std::rethrow_exception(error);
+}
+
+Eigen::Matrix3d rot_x(double a) {
+  return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitX()).toRotationMatrix();
+}
+Eigen::Matrix3d rot_y(double a) {
+  return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitY()).toRotationMatrix();
+}
+
+}  // namespace
+
+Realizer::Workspace::Workspace(const pinocchio::Model& model)
+    : data(model), arm(model.nv), J(Eigen::Matrix<double, 6, Eigen::Dynamic>::Zero(6, model.nv)) {}
+
+bool Realizer::Surface::contains(const Eigen::Vector3d& p) const {
+  for (int i = 0; i < inward.rows(); ++i)
+    if (inward.row(i).dot(p) - offset[i] < 0.0) return false;
+  return true;
+}
+
+Realizer::Realizer(pinocchio::Model model, const Eigen::VectorXd& q_nominal,
+                   std::vector<SurfaceSpec> surfaces, RealizerSettings settings, FrameNames frames)
+    : model_(std::move(model)), settings_(settings) {
+  require(model_.njoints > 1 && model_.joints[1].shortname() == "JointModelFreeFlyer",
+          "the model's root joint must be a free flyer");
+  require(q_nominal.size() == model_.nq, "q_nominal has size " + std::to_string(q_nominal.size()) +
+                                              ", expected nq = " + std::to_string(model_.nq));
+  require(q_nominal.allFinite(), "q_nominal contains NaN or inf");
+  require(settings_.foot_radius_m >= 0 && std::isfinite(settings_.foot_radius_m),
+          "foot_radius_m must be finite and >= 0");
+  require(settings_.leg_extension_max > 0 && settings_.leg_extension_max <= 1.0,
+          "leg_extension_max must be in (0, 1]");
+  require(settings_.arm_limit_margin_rad >= 0 && std::isfinite(settings_.arm_limit_margin_rad),
+          "arm_limit_margin_rad must be finite and >= 0");
+  require(frames.feet.size() == kNumFeet, "expected 4 foot frames (FL, FR, RL, RR)");
+  auto frame_id = [&](const std::string& name) {
+    require(model_.existFrame(name), "unknown frame '" + name + "'");
+    return model_.getFrameId(name);
+  };
+  for (const auto& f : frames.feet) legs_.push_back(LegGeometry::from_model(model_, frame_id(f)));
+  arm_ = ArmChain::from_model(model_, frame_id(frames.ee));
+
+  // Nominal foothold offsets: the nominal stand's feet relative to its base, in the world xy
+  // (the nominal stand is upright with yaw 0, so these are base-frame offsets as well).
+  pinocchio::Data data(model_);
+  pinocchio::forwardKinematics(model_, data, q_nominal);
+  pinocchio::updateFramePlacements(model_, data);
+  for (int i = 0; i < kNumFeet; ++i) {
+    const Eigen::Vector3d d =
+        data.oMf[legs_[i].foot_frame].translation() - data.oMi[1].translation();
+    foot_offsets_.row(i) = d.head<2>().transpose();
+  }
+
+  for (auto& spec : surfaces) {
+    Surface s;
+    const std::string where = "surface '" + spec.name + "': ";
+    require(std::abs(spec.normal.norm() - 1.0) < kUnitTol, where + "normal is not a unit vector");
+    require(std::abs(spec.tangent1.norm() - 1.0) < kUnitTol &&
+                std::abs(spec.tangent2.norm() - 1.0) < kUnitTol,
+            where + "tangents are not unit vectors");
+    require((spec.normal.cross(spec.tangent1) - spec.tangent2).norm() < 1e-9 &&
+                std::abs(spec.normal.dot(spec.tangent1)) < 1e-9,
+            where + "(t1, t2, n) must be orthonormal with t2 = n × t1");
+    require(spec.polygon_m.rows() >= 3 && spec.polygon_m.allFinite(),
+            where + "polygon needs >= 3 finite vertices");
+    require(spec.point_m.allFinite() && spec.stance_point_m.allFinite() &&
+                spec.ee_target_m.allFinite() && std::isfinite(spec.along_anchor_m) &&
+                std::isfinite(spec.second_anchor_m),
+            where + "non-finite point or anchor");
+    require(spec.base_velocity_mps.allFinite() && std::isfinite(spec.walk_duration_s) &&
+                spec.walk_duration_s >= 0,
+            where + "walking velocity and duration must be finite, duration >= 0");
+    s.contact_frame = frame_id(spec.robot_point);
+    require(model_.frames[s.contact_frame].parentJoint == 1,
+            where + "robot point '" + spec.robot_point + "' is not rigid on the base");
+    s.r_c = model_.frames[s.contact_frame].placement.translation();
+    const int k = static_cast<int>(spec.polygon_m.rows());
+    s.inward.resize(k, 3);
+    s.offset.resize(k);
+    for (int i = 0; i < k; ++i) {
+      const Eigen::Vector3d a = spec.polygon_m.row(i).transpose();
+      const Eigen::Vector3d b = spec.polygon_m.row((i + 1) % k).transpose();
+      Eigen::Vector3d w = spec.normal.cross(b - a);
+      require(w.norm() > 1e-12, where + "degenerate polygon edge");
+      w.normalize();
+      s.inward.row(i) = w.transpose();
+      s.offset[i] = w.dot(a);
+    }
+    s.spec = std::move(spec);
+    surfaces_.push_back(std::move(s));
+  }
+}
+
+void Realizer::base_pose(const Surface& s, const ThetaVector& th, BasePose& out) const {
+  const SurfaceSpec& sp = s.spec;
+  const double roll = th[kThetaRoll], pitch = th[kThetaPitch];
+  const Eigen::Matrix3d Rx = rot_x(roll), Ry = rot_y(pitch);
+  out.R = Ry * Rx;
+  const Eigen::Vector3d rc = out.R * s.r_c;  // R r_c (world)
+  const bool contact_anchor = sp.second_anchor_of == SecondAnchor::kContactPoint;
+  const double c1 = sp.along_anchor_m + th[kThetaAlong];
+  const double c2 =
+      sp.second_anchor_m + th[kThetaSecond] - (contact_anchor ? sp.tangent2.dot(rc) : 0.0);
+  const double cn = sp.normal.dot(sp.point_m) - sp.normal.dot(rc);
+  out.p = c1 * sp.tangent1 + c2 * sp.tangent2 + cn * sp.normal;
+
+  out.dp.setZero();
+  out.omega_body.setZero();
+  out.dp.col(kThetaAlong) = sp.tangent1;
+  out.dp.col(kThetaSecond) = sp.tangent2;
+  // World rotation axes: ∂R/∂roll = [Ry e_x]× R, ∂R/∂pitch = [e_y]× R.
+  const Eigen::Vector3d w_roll = Ry.col(0), w_pitch = Eigen::Vector3d::UnitY();
+  const int cols[2] = {kThetaRoll, kThetaPitch};
+  const Eigen::Vector3d ws[2] = {w_roll, w_pitch};
+  for (int k = 0; k < 2; ++k) {
+    const Eigen::Vector3d drc = ws[k].cross(rc);
+    out.dp.col(cols[k]) = -(contact_anchor ? sp.tangent2.dot(drc) : 0.0) * sp.tangent2 -
+                          sp.normal.dot(drc) * sp.normal;
+    out.omega_body.col(cols[k]) = out.R.transpose() * ws[k];
+  }
+}
+
+Eigen::Vector3d Realizer::foothold(const Surface& s, const ThetaVector& th, int foot) const {
+  Eigen::Vector3d g = s.spec.stance_point_m;
+  g.x() += foot_offsets_(foot, 0) + th[kThetaFeet + 2 * foot];
+  g.y() += foot_offsets_(foot, 1) + th[kThetaFeet + 2 * foot + 1];
+  g.z() = settings_.foot_radius_m;  // sphere centre on the ground z = 0
+  return g;
+}
+
+Reason Realizer::solve(const ThetaVector& th, int surface, Workspace& ws, Eigen::VectorXd& q,
+                       BasePose& pose, RealizationInfo& info, bool& solvable,
+                       bool stop_early) const {
+  const Surface& s = surfaces_[surface];
+  const SurfaceSpec& sp = s.spec;
+  solvable = false;
+  q.resize(model_.nq);
+  base_pose(s, th, pose);
+  q.head<3>() = pose.p;
+  Eigen::Quaterniond quat(pose.R);
+  quat.normalize();
+  if (quat.w() < 0) quat.coeffs() *= -1.0;
+  q.segment<4>(3) = quat.coeffs();  // x, y, z, w
+  q.segment<kArmDof>(arm_.idx_q) = th.segment<kArmDof>(kThetaArm);
+
+  Reason reason = Reason::kAccepted;
+  auto fail = [&](Reason r) {
+    if (reason == Reason::kAccepted) reason = r;
+  };
+  const Eigen::Vector3d p_c = pose.p + pose.R * s.r_c;
+  if (!s.contains(p_c)) fail(Reason::kC1Region);
+  if (sp.walking) {
+    const Eigen::Vector3d& v = sp.base_velocity_mps;
+    if (std::abs(sp.normal.dot(v)) > settings_.tangent_tol * std::max(1.0, v.norm()) ||
+        !s.contains(p_c + v * sp.walk_duration_s))
+      fail(Reason::kC2Walk);
+  }
+  if (stop_early && reason != Reason::kAccepted) return reason;
+
+  for (int i = 0; i < kNumFeet; ++i) {
+    const LegGeometry& leg = legs_[i];
+    const Eigen::Vector3d g_base = pose.R.transpose() * (foothold(s, th, i) - pose.p);
+    Eigen::Vector3d q_leg;
+    const Reason r = solve_leg_ik(leg, g_base, settings_.leg_extension_max, q_leg);
+    if (r != Reason::kAccepted) {
+      fail(r);
+      q.segment<3>(leg.idx_q).setZero();
+      return reason;  // the leg equations have no solution: not solvable
+    }
+    q.segment<3>(leg.idx_q) = q_leg;
+    if (!within_limits(leg, q_leg)) fail(Reason::kLegLimits);
+  }
+  if (stop_early && reason != Reason::kAccepted) return reason;
+
+  const ArmIkResult ik = solve_arm_ik(model_, ws.data, arm_, th.segment<kArmDof>(kThetaArm),
+                                      sp.ee_target_m, settings_.arm, q, ws.arm);
+  info.arm_iterations = ik.iterations;
+  info.arm_residual_m = ik.residual_m;
+  info.arm_lambda = ik.lambda;
+  if (!ik.converged) {
+    fail(Reason::kArmIk);
+    return reason;
+  }
+  solvable = true;
+  const auto qa = q.segment<kArmDof>(arm_.idx_q);
+  const double m = settings_.arm_limit_margin_rad;
+  if ((qa.array() < arm_.lower_rad.array() + m).any() ||
+      (qa.array() > arm_.upper_rad.array() - m).any())
+    fail(Reason::kArmLimits);
+
+  // Self-check at the assembled q: C1 plane, feet on their footholds.
+  pinocchio::forwardKinematics(model_, ws.data, q);
+  const Eigen::Vector3d pc_fk =
+      pinocchio::updateFramePlacement(model_, ws.data, s.contact_frame).translation();
+  if (std::abs(sp.normal.dot(pc_fk - sp.point_m)) > settings_.c1_tol_m) fail(Reason::kC1Plane);
+  for (int i = 0; i < kNumFeet; ++i) {
+    const Eigen::Vector3d f =
+        pinocchio::updateFramePlacement(model_, ws.data, legs_[i].foot_frame).translation();
+    if ((f - foothold(s, th, i)).norm() > settings_.c1_tol_m) fail(Reason::kLegIk);
+  }
+  return reason;
+}
+
+Reason Realizer::realize(const ThetaVector& theta, int surface, Workspace& ws, Eigen::VectorXd& q,
+                         RealizationInfo* info, bool complete) const {
+  require(surface >= 0 && surface < num_surfaces(), "surface index out of range");
+  BasePose pose;
+  RealizationInfo local;
+  bool solvable = false;
+  const Reason r = solve(theta, surface, ws, q, pose, info ? *info : local, solvable, !complete);
+  return r;
+}
+
+Reason Realizer::sensitivity(const ThetaVector& theta, int surface, Workspace& ws,
+                             Eigen::VectorXd& q, SensitivityMatrix& Y, bool& solvable) const {
+  require(surface >= 0 && surface < num_surfaces(), "surface index out of range");
+  BasePose pose;
+  RealizationInfo info;
+  const Reason reason = solve(theta, surface, ws, q, pose, info, solvable, false);
+  Y.setConstant(model_.nv, kThetaSize, std::numeric_limits<double>::quiet_NaN());
+  if (!solvable) return reason;
+  Y.setZero();
+  // Base: linear rows in the base frame, angular rows = body angular rate.
+  Y.topRows<3>() = pose.R.transpose() * pose.dp;
+  Y.middleRows<3>(3) = pose.omega_body;
+  const Eigen::Matrix<double, 6, kThetaSize> Yb = Y.topRows<6>();
+
+  // Legs: J_f,leg Y_leg = ∂g/∂θ − J_f,base Y_base.
+  for (int i = 0; i < kNumFeet; ++i) {
+    const LegGeometry& leg = legs_[i];
+    ws.J.setZero();
+    pinocchio::computeFrameJacobian(model_, ws.data, q, leg.foot_frame,
+                                    pinocchio::LOCAL_WORLD_ALIGNED, ws.J);
+    Eigen::Matrix<double, 3, kThetaSize> rhs = -ws.J.topLeftCorner<3, 6>() * Yb;
+    rhs(0, kThetaFeet + 2 * i) += 1.0;
+    rhs(1, kThetaFeet + 2 * i + 1) += 1.0;
+    const Eigen::Matrix3d Jleg = ws.J.block<3, 3>(0, leg.idx_v);
+    Y.middleRows<3>(leg.idx_v) = Jleg.partialPivLu().solve(rhs);
+  }
+
+  // Arm: differentiate the KKT equations.
+  auto& J = ws.arm.J;
+  pinocchio::computeFrameJacobian(model_, ws.data, q, arm_.ee_frame, pinocchio::LOCAL_WORLD_ALIGNED,
+                                  J);
+  const Eigen::Vector3d& lam = info.arm_lambda;
+  const Matrix37d Ja = J.block<3, kArmDof>(0, arm_.idx_v);
+  Eigen::Matrix<double, kArmDof, 6> Mab;
+  for (int i = 0; i < kArmDof; ++i)
+    for (int j = 0; j < 6; ++j)
+      Mab(i, j) = lam.dot(J.block<3, 1>(3, j).cross(J.block<3, 1>(0, arm_.idx_v + i)));
+  Eigen::Matrix<double, 10, 10> K = Eigen::Matrix<double, 10, 10>::Zero();
+  K.topLeftCorner<7, 7>() = Matrix7d::Identity() + lagrangian_hessian(arm_, J, lam);
+  K.topRightCorner<7, 3>() = Ja.transpose();
+  K.bottomLeftCorner<3, 7>() = Ja;
+  Eigen::Matrix<double, 10, kThetaSize> rhs;
+  rhs.topRows<7>() = -Mab * Yb;
+  rhs.topRows<7>().middleCols<kArmDof>(kThetaArm) += Matrix7d::Identity();
+  rhs.bottomRows<3>() = -J.topLeftCorner<3, 6>() * Yb;
+  Y.middleRows<kArmDof>(arm_.idx_v) = K.partialPivLu().solve(rhs).topRows<kArmDof>();
+  return reason;
+}
+
+void Realizer::realize_batch(const double* theta, const std::int32_t* surface, int n, double* q,
+                             std::uint8_t* reason, std::int32_t* arm_iterations,
+                             double* arm_residual, int threads, bool complete) const {
+  require(n >= 0 && threads >= 1, "n must be >= 0 and threads >= 1");
+  for (int i = 0; i < n; ++i)
+    require(surface[i] >= 0 && surface[i] < num_surfaces(),
+            "surface index " + std::to_string(surface[i]) + " out of range [0, " +
+                std::to_string(num_surfaces()) + ")");
+  const int nq = model_.nq;
+  std::vector<Workspace> ws;
+  ws.reserve(std::max(1, std::min(threads, n)));
+  for (int w = 0; w < std::max(1, std::min(threads, n)); ++w) ws.emplace_back(model_);
+  std::vector<Eigen::VectorXd> qs(ws.size(), Eigen::VectorXd::Zero(nq));
+  parallel_for(n, threads, [&](int w, int i) {
+    const ThetaVector th = Eigen::Map<const ThetaVector>(theta + static_cast<long>(i) * kThetaSize);
+    RealizationInfo info;
+    BasePose pose;
+    bool solvable = false;
+    const Reason r = solve(th, surface[i], ws[w], qs[w], pose, info, solvable, !complete);
+    Eigen::Map<Eigen::VectorXd>(q + static_cast<long>(i) * nq, nq) = qs[w];
+    reason[i] = static_cast<std::uint8_t>(r);
+    if (arm_iterations) arm_iterations[i] = info.arm_iterations;
+    if (arm_residual) arm_residual[i] = info.arm_residual_m;
+  });
+}
+
+void Realizer::sensitivity_batch(const double* theta, const std::int32_t* surface, int n,
+                                 double* q, std::uint8_t* reason, double* Y, int threads) const {
+  require(n >= 0 && threads >= 1, "n must be >= 0 and threads >= 1");
+  for (int i = 0; i < n; ++i)
+    require(surface[i] >= 0 && surface[i] < num_surfaces(),
+            "surface index " + std::to_string(surface[i]) + " out of range [0, " +
+                std::to_string(num_surfaces()) + ")");
+  const int nq = model_.nq, nv = model_.nv;
+  const int W = std::max(1, std::min(threads, n));
+  std::vector<Workspace> ws;
+  ws.reserve(W);
+  for (int w = 0; w < W; ++w) ws.emplace_back(model_);
+  std::vector<Eigen::VectorXd> qs(W, Eigen::VectorXd::Zero(nq));
+  std::vector<SensitivityMatrix> Ys(W, SensitivityMatrix::Zero(nv, kThetaSize));
+  parallel_for(n, threads, [&](int w, int i) {
+    const ThetaVector th = Eigen::Map<const ThetaVector>(theta + static_cast<long>(i) * kThetaSize);
+    bool solvable = false;
+    const Reason r = sensitivity(th, surface[i], ws[w], qs[w], Ys[w], solvable);
+    Eigen::Map<Eigen::VectorXd>(q + static_cast<long>(i) * nq, nq) = qs[w];
+    reason[i] = static_cast<std::uint8_t>(r);
+    Eigen::Map<SensitivityMatrix>(Y + static_cast<long>(i) * nv * kThetaSize, nv, kThetaSize) =
+        Ys[w];
+  });
+}
+
+}  // namespace ctcs::candidates
