@@ -2,6 +2,14 @@
 
 Transports (zenoh, CAN buses) are kept apart from the message codecs in
 :mod:`firmware_bridge.codecs`; nothing here does control maths.
+
+* :mod:`firmware_bridge.codecs` — bytes <-> typed messages (re-exported below).
+* :mod:`firmware_bridge.transports` — zenoh sessions, CAN buses (bytes and frames only).
+* :mod:`firmware_bridge.bridges` — ``Go2Link`` / ``NeroLink``: watchdogs, counters.
+* :mod:`firmware_bridge.nero_emulator` — the emulated NERO firmware for the twin.
+* :mod:`firmware_bridge.remote` — ``ctcs/<robot>/…`` remote commands (server, client).
+
+Only the codecs are imported here, so ``import firmware_bridge`` stays free of zenoh.
 """
 
 from __future__ import annotations
