@@ -88,6 +88,146 @@ def _cmd_stand(args: argparse.Namespace) -> int:
     return 0 if report.ok else EXIT_FAILURE
 
 
+# ---------------------------------------------------------------------------------- tasks
+def _task_from_args(args: argparse.Namespace):
+    from ctcs.task import TaskSpec, preset
+
+    if bool(getattr(args, "task", None)) == bool(getattr(args, "preset", None)):
+        raise CliError("give exactly one of --task FILE.json or --preset NAME")
+    return TaskSpec.from_file(args.task) if args.task else preset(args.preset)
+
+
+def _add_task_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--task", metavar="FILE.json", help="task file (SPEC §10 schema ctcs.task/1)")
+    p.add_argument("--preset", metavar="NAME",
+                   help="paper/<sticking|walking>/<direction 0-13>/<magnitude N>")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from e
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from e
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
+    return v
+
+
+# ---------------------------------------------------------------------------------- select
+def _cmd_select(args: argparse.Namespace) -> int:
+    from ctcs.selection import select
+
+    task = _task_from_args(args)
+    log.info("select: %s, method %s", task.name or args.task, args.method)
+    res = select(task, scene=args.scene, method=args.method,
+                 candidates_per_surface=args.candidates_per_surface, seed=args.seed)
+    doc = res.to_dict()
+    doc["task"] = task.to_dict()
+
+    def text(d: dict[str, Any]) -> str:
+        caps = ", ".join(f"{k} {v:.4g}" for k, v in d["capabilities"].items() if v is not None)
+        t = d["timings_s"]
+        c = d["counts"]
+        return (f"{d['method']}: {d['status']}   surface {d['surface']}   J {d['objective']:.4f}\n"
+                f"capabilities: {caps}\n"
+                f"candidates {c['candidates']}, D1 {c['d1']}, exact {c['exact_evaluations']}, "
+                f"LPs {c['lp_solves']}   time {t['total']:.3f} s (+ generation "
+                f"{t['generation']:.3f} s)")
+
+    _emit(doc, args.json, text)
+    return 0
+
+
+# ---------------------------------------------------------------------------------- evaluate
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ctcs.candidates import acquisition_cost
+    from ctcs.capability import EvalStatus, ExactEvaluator, objective
+    from ctcs.scene import load_scene
+    from ctcs.selection.context import make_candidates
+
+    task = _task_from_args(args)
+    ev = ExactEvaluator(scene=load_scene(args.scene))
+    if bool(args.candidates) == bool(args.sample):
+        raise CliError("give exactly one of --candidates FILE.npz or --sample N")
+    if args.candidates:
+        try:
+            data = np.load(args.candidates)
+            names = [str(n) for n in data["surface_names"]]
+            q = np.asarray(data["q"], dtype=float)
+            sidx = np.asarray(data["surface_index"], dtype=int)
+            theta = np.asarray(data["theta"], dtype=float) if "theta" in data else None
+        except (OSError, KeyError, ValueError) as e:
+            raise CliError(f"--candidates: cannot read {args.candidates}: {e}") from e
+        unknown = [n for n in names if n not in ev.scene.names]
+        if unknown:
+            raise CliError(f"--candidates: unknown surface(s) {unknown}")
+        if q.ndim != 2 or len(sidx) != len(q) or np.any(sidx < 0) or np.any(sidx >= len(names)):
+            raise CliError("--candidates: q (N, 26) and surface_index (N,) into surface_names")
+        surf = [names[i] for i in sidx]
+    else:
+        rng = np.random.default_rng(args.seed)
+        cands = make_candidates(task, ev, max(1, int(np.ceil(args.sample / len(ev.scene.surfaces)))),
+                                args.seed)
+        pick = rng.permutation(len(cands))[: args.sample]
+        q, theta = cands.q[pick], cands.theta[pick]
+        surf = [cands.surface_names[i] for i in cands.surface_index[pick]]
+    scene_idx = np.array([ev.scene.names.index(s) for s in surf], dtype=int)
+    e = ev.evaluate(task, q, scene_idx)
+    xi = e.capabilities().xi
+    c_acq = acquisition_cost(q, task.q0)
+    J = objective(xi, c_acq, task.weights)
+    labels = [s.label for s in e.specs]
+    out = []
+    for i in range(len(q)):
+        phases = []
+        for p, ph in enumerate(e.phases):
+            st = e.status[i, p]
+            phases.append({
+                "stance": list(ph),
+                "t1": bool(st[0] == EvalStatus.OPTIMAL),
+                "lp_status": {labels[l]: EvalStatus(int(st[l])).name.lower() for l in range(len(labels))},
+                "reserves": {labels[l]: float(e.value[i, p, l]) for l in range(1, len(labels))},
+                "rho": dict(zip(("wrench", "reach", "mobility"),
+                                [None if np.isnan(v) else float(v) for v in e.capabilities().rho[i, p]])),
+            })
+        out.append({
+            "index": i, "surface": surf[i], "certified": bool(e.certified[i]),
+            "xi": dict(zip(("wrench", "reach", "mobility"), [None if np.isnan(v) else float(v) for v in xi[i]])),
+            "objective": float(J[i]) if e.certified[i] else None, "c_acq": float(c_acq[i]),
+            "phases": phases,
+            **({"theta": [float(x) for x in theta[i]]} if theta is not None else {}),
+        })
+    doc = {"task": task.to_dict(), "count": len(out), "certified": int(e.certified.sum()),
+           "lp_solves": e.lp_solves, "seconds": e.seconds, "candidates": out}
+
+    def text(d: dict[str, Any]) -> str:
+        lines = [f"{d['count']} candidates, {d['certified']} certified, {d['lp_solves']} LPs in "
+                 f"{d['seconds']:.3f} s"]
+        for c in d["candidates"]:
+            x = c["xi"]
+            lines.append(f"{c['index']:4d} {c['surface']:<11} "
+                         + ("certified" if c["certified"] else "not T1   ")
+                         + f"  wrench {x['wrench']:.3g}  reach {x['reach']:.3g}"
+                         + (f"  mobility {x['mobility']:.3g}" if x["mobility"] is not None else "")
+                         + (f"  J {c['objective']:.4f}" if c["objective"] is not None else ""))
+        return "\n".join(lines)
+
+    _emit(doc, args.json, text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="ctcs",
@@ -100,6 +240,28 @@ def build_parser() -> argparse.ArgumentParser:
     m = sub.add_parser("model", help="the composite robot: nq, nv, joints, mass, frames")
     m.add_argument("--json", action="store_true", help="print one JSON document")
     m.set_defaults(func=_cmd_model)
+
+    from ctcs.selection.result import METHODS
+
+    sel = sub.add_parser("select", help="one selection: surface, configuration, capabilities")
+    _add_task_args(sel)
+    sel.add_argument("--scene", metavar="FILE", help="scene file (default: the embedded default)")
+    sel.add_argument("--method", default="ctcs", choices=METHODS)
+    sel.add_argument("--candidates-per-surface", type=_positive_int, default=None, metavar="N",
+                     help="N per surface (default: configs/ctcs.yaml)")
+    sel.add_argument("--seed", type=_seed, default=0, metavar="S")
+    sel.add_argument("--json", action="store_true", help="print one JSON document")
+    sel.set_defaults(func=_cmd_select)
+
+    ev = sub.add_parser("evaluate", help="exact capabilities of given or sampled candidates")
+    _add_task_args(ev)
+    ev.add_argument("--scene", metavar="FILE", help="scene file (default: the embedded default)")
+    ev.add_argument("--candidates", metavar="FILE.npz",
+                    help="candidates: surface_names, surface_index (N,), q (N, 26) [, theta]")
+    ev.add_argument("--sample", type=_positive_int, metavar="N", help="sample N candidates")
+    ev.add_argument("--seed", type=_seed, default=0, metavar="S")
+    ev.add_argument("--json", action="store_true", help="print one JSON document")
+    ev.set_defaults(func=_cmd_evaluate)
 
     s = sub.add_parser("stand", help="twin check: PD + gravity compensation holds a stand")
     s.add_argument("--duration", type=float, default=5.0, help="simulated time [s]")
