@@ -267,6 +267,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, default=5.0, help="simulated time [s]")
     s.add_argument("--json", action="store_true", help="print one JSON document")
     s.set_defaults(func=_cmd_stand)
+
+    from ctcs.cli.twin_cmd import add_parser as add_twin_parser
+
+    add_twin_parser(sub)
     return p
 
 

@@ -1,0 +1,595 @@
+"""The twin as a process: a drop-in for the robot on both drivers (SPEC §8; docs/twin.md).
+
+:class:`TwinProcess` owns the MuJoCo model and data, a zenoh session and a CAN bus:
+
+* ``rt/lowcmd`` (subscribed): ``LowCmd_`` in CDR; decoded with the SDK CRC check. A bad
+  CRC is dropped and counted (``lowcmd_bad_crc``), any other decode failure or a
+  non-low-level frame (head ≠ 0xFE 0xEF, level_flag ≠ 0xFF) too (``lowcmd_malformed``);
+  the previous command stays in force.
+* ``rt/lowstate`` (published): ``LowState_`` every ``lowstate_period_steps`` physics
+  steps (default every step: 500 Hz of simulated time).
+* CAN: NERO commands are fed to the emulated firmware every step; its feedback frames go
+  out at its own rates (200 Hz joints and motors, 50 Hz status) in simulated time.
+* ``ctcs/twin/load`` (subscribed): ``{"ee_wrench": [fx, fy, fz, mx, my, mz]}`` (N, N·m,
+  the wrench applied TO the end effector, world axes; optional
+  ``"schema": "ctcs.twin.load/1"``); anything else is rejected and counted
+  (``load_rejected``). :meth:`TwinProcess.set_ee_load` does the same locally.
+
+One physics step k → k+1 (2 ms) at the boundary t_k = k·dt:
+
+1. the newest valid command and load received since the last boundary take effect (a
+   command is stamped with step k, which makes lockstep runs deterministic);
+2. received CAN frames are handed to the NERO firmware;
+3. Go2 watchdog: a command stamped k_c is applied while k − k_c < lost_command_s / dt
+   (25 steps = 50 ms); after that, and before the first command, the motors damp
+   (kp 0, kd ``damping_kd_Nms_per_rad``). A fresh valid command ends the damping at once
+   (no latch: latching is the controller-side link's job);
+4. the firmware laws are evaluated on x_k and written to ``ctrl``; ``mj_step2`` then
+   ``mj_step1`` (together exactly one ``mj_step``) advance to x_{k+1} and leave positions,
+   velocities and the pos/vel sensors current, the accelerometer, touch and wrist F/T
+   sensors from step k's acceleration stage;
+5. ``LowState_`` (tick = t_{k+1} in ms) is published and the NERO feedback due at
+   t_{k+1} is sent.
+
+Modes: lockstep (:meth:`TwinProcess.step`, :meth:`TwinProcess.run_lockstep`: as fast as
+the machine goes, deterministic given the inputs present at each boundary) and real time
+(:meth:`TwinProcess.run` paced to the wall clock: step k must finish by t_start + k·dt of
+wall time; a step finishing later is counted in ``late_steps`` and the next ones run
+without sleeping until back on schedule; more than ``max_lag_s`` behind, the clock is
+re-anchored (``clock_slips``) instead of racing to catch up).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from ctcs.model import RobotModel, load_robot
+from ctcs.scene import Scene, load_scene
+from ctcs.task import TaskSpec
+from ctcs.twin.firmware import (
+    Go2Firmware,
+    Go2FirmwareParams,
+    Go2MotorCommand,
+    NeroFirmware,
+    NeroServoParams,
+)
+from ctcs.twin.model import SupportFriction, TwinModel, build_twin_model
+from firmware_bridge.bridges.go2_link import LOWCMD_KEY, LOWSTATE_KEY
+from firmware_bridge.codecs.errors import CodecError, CrcMismatch
+from firmware_bridge.codecs.unitree_go import (
+    HEAD,
+    LEVEL_FLAG_LOW,
+    decode_lowcmd,
+    encode_lowstate,
+)
+from firmware_bridge.nero_emulator import NeroEmulatorConfig
+from firmware_bridge.transports.can_transport import CanConfig, CanPort
+from firmware_bridge.transports.zenoh_transport import (
+    BytesPublisher,
+    BytesSubscriber,
+    ZenohConfig,
+    open_session,
+)
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "LOAD_KEY",
+    "LOAD_SCHEMA",
+    "LoadPayloadError",
+    "TwinCounters",
+    "TwinProcess",
+    "TwinProcessConfig",
+    "TwinRunReport",
+    "parse_load",
+    "support_friction_for",
+]
+
+#: Zenoh key of the end-effector load (put, JSON).
+LOAD_KEY = "ctcs/twin/load"
+#: Version of the load payload (``schema`` is optional; absent means this one).
+LOAD_SCHEMA = "ctcs.twin.load/1"
+#: Largest load payload accepted [bytes].
+MAX_LOAD_PAYLOAD_BYTES = 4096
+
+
+class LoadPayloadError(ValueError):
+    """A ``ctcs/twin/load`` payload is not a valid load document."""
+
+
+def _reject_constant(token: str) -> Any:
+    raise LoadPayloadError(f"non-finite number {token}")
+
+
+def _unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise LoadPayloadError(f"duplicate key {k[:40]!r}")
+        out[k] = v
+    return out
+
+
+def parse_load(payload: bytes | bytearray | memoryview | None) -> np.ndarray:
+    """The wrench (6,) [N, N·m] of a load document ``{"ee_wrench": [6 numbers]}``
+    (optional ``"schema": "ctcs.twin.load/1"``; no other keys; finite numbers only).
+
+    Raises:
+        LoadPayloadError: empty, too large, not UTF-8 JSON, duplicate or unknown keys,
+            wrong schema, ``ee_wrench`` missing or not 6 finite numbers.
+    """
+    if payload is None or len(payload) == 0:
+        raise LoadPayloadError("empty payload")
+    if len(payload) > MAX_LOAD_PAYLOAD_BYTES:
+        raise LoadPayloadError(f"payload of {len(payload)} bytes exceeds {MAX_LOAD_PAYLOAD_BYTES}")
+    try:
+        doc = json.loads(bytes(payload).decode("utf-8"), parse_constant=_reject_constant,
+                         object_pairs_hook=_unique)
+    except LoadPayloadError:
+        raise
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise LoadPayloadError(f"not UTF-8 JSON: {str(exc)[:200]}") from None
+    if not isinstance(doc, dict):
+        raise LoadPayloadError(f"expected a JSON object, got {type(doc).__name__}")
+    unknown = sorted(set(doc) - {"ee_wrench", "schema"})
+    if unknown:
+        raise LoadPayloadError(f"unknown key(s) {unknown}")
+    schema = doc.get("schema", LOAD_SCHEMA)
+    if schema != LOAD_SCHEMA:
+        raise LoadPayloadError(
+            f"schema {str(schema)[:80]!r} not supported (expected {LOAD_SCHEMA!r})")
+    if "ee_wrench" not in doc:
+        raise LoadPayloadError("missing 'ee_wrench'")
+    w = doc["ee_wrench"]
+    if (not isinstance(w, list) or len(w) != 6
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in w)):
+        raise LoadPayloadError("ee_wrench: expected a list of 6 numbers")
+    try:
+        out = np.array([float(x) for x in w])
+    except OverflowError:
+        raise LoadPayloadError("ee_wrench: number out of range") from None
+    if not np.all(np.isfinite(out)):
+        raise LoadPayloadError("ee_wrench: non-finite number")
+    return out
+
+
+def support_friction_for(task: TaskSpec | None) -> SupportFriction:
+    """The twin's single support friction coefficient for a task (SPEC §8): μ_static
+    ("static") for sticking tasks and without a task, μ_kinetic ("kinetic") for walking."""
+    return "kinetic" if task is not None and task.walking else "static"
+
+
+@dataclass(frozen=True)
+class TwinProcessConfig:
+    """Settings of :class:`TwinProcess` (defaults live here).
+
+    zenoh: session settings (default: a peer without endpoints, in-process only);
+    can: the NERO bus (default python-can ``virtual``, channel ``nero``);
+    support_friction: None picks it from the task (:func:`support_friction_for`);
+    lowstate_period_steps: publish ``LowState_`` every this many physics steps (1: 500 Hz);
+    max_lag_s: real-time mode re-anchors its clock when this far behind [s];
+    lowcmd_key, lowstate_key, load_key: zenoh keys; go2, nero: firmware parameters;
+    nero_emulator: CAN rates and tolerance (None: defaults, joint limits from the URDF).
+    """
+
+    zenoh: ZenohConfig = field(default_factory=ZenohConfig)
+    can: CanConfig = field(default_factory=lambda: CanConfig(interface="virtual"))
+    support_friction: SupportFriction | None = None
+    lowstate_period_steps: int = 1
+    max_lag_s: float = 0.1
+    lowcmd_key: str = LOWCMD_KEY
+    lowstate_key: str = LOWSTATE_KEY
+    load_key: str = LOAD_KEY
+    go2: Go2FirmwareParams = field(default_factory=Go2FirmwareParams)
+    nero: NeroServoParams = field(default_factory=NeroServoParams)
+    nero_emulator: NeroEmulatorConfig | None = None
+
+    def __post_init__(self) -> None:
+        if self.support_friction not in (None, "static", "kinetic"):
+            raise ValueError(f"support_friction must be None, 'static' or 'kinetic', "
+                             f"got {self.support_friction!r}")
+        if type(self.lowstate_period_steps) is not int or self.lowstate_period_steps < 1:
+            raise ValueError(f"lowstate_period_steps must be an int >= 1, "
+                             f"got {self.lowstate_period_steps!r}")
+        if not (math.isfinite(self.max_lag_s) and self.max_lag_s > 0):
+            raise ValueError(f"max_lag_s must be > 0, got {self.max_lag_s}")
+        for name in ("lowcmd_key", "lowstate_key", "load_key"):
+            key = getattr(self, name)
+            if not isinstance(key, str) or not key or any(c in key for c in "*$?#"):
+                raise ValueError(f"{name} must be a zenoh key without wildcards, got {key!r}")
+
+
+@dataclass(frozen=True)
+class TwinCounters:
+    """Counters since the process started.
+
+    steps, late_steps, clock_slips: physics steps; real-time steps finished after their
+    deadline; clock re-anchorings. lowcmd_received / lowcmd_bad_crc / lowcmd_malformed:
+    ``LowCmd_`` accepted / dropped for CRC / dropped otherwise (by codec error class in
+    lowcmd_rejected_by_type). watchdog_trips: commanded → damping transitions;
+    damping_steps: steps without a command in force. lowstate_published: ``LowState_``
+    samples. can_received / can_sent / can_send_errors / can_rejected: frames on the bus
+    port. can_unknown / can_truncated / can_malformed / can_foreign / nero_ignored: the
+    NERO firmware's view (unknown id, DLC ≠ 8, other codec error, arm-to-controller
+    frames, commands ignored for e-stop / mode / disabled joint). load_updates /
+    load_rejected: load payloads applied / refused. callback_errors: exceptions in the
+    zenoh callbacks (should stay 0).
+    """
+
+    steps: int = 0
+    late_steps: int = 0
+    clock_slips: int = 0
+    lowcmd_received: int = 0
+    lowcmd_bad_crc: int = 0
+    lowcmd_malformed: int = 0
+    lowcmd_rejected_by_type: dict[str, int] = field(default_factory=dict)
+    watchdog_trips: int = 0
+    damping_steps: int = 0
+    lowstate_published: int = 0
+    can_received: int = 0
+    can_sent: int = 0
+    can_send_errors: int = 0
+    can_rejected: int = 0
+    can_unknown: int = 0
+    can_truncated: int = 0
+    can_malformed: int = 0
+    can_foreign: int = 0
+    nero_ignored: int = 0
+    load_updates: int = 0
+    load_rejected: int = 0
+    callback_errors: int = 0
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class TwinRunReport:
+    """Outcome of one :meth:`TwinProcess.run` / :meth:`TwinProcess.run_lockstep` call.
+
+    steps: physics steps taken; sim_time_s: their simulated time [s]; wall_time_s: the
+    call's wall-clock time [s]; real_time_factor: sim / wall; paced: real-time mode;
+    late_steps, clock_slips: during this call; counters: cumulative, at the end."""
+
+    steps: int
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float
+    paced: bool
+    late_steps: int
+    clock_slips: int
+    counters: TwinCounters
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["counters"] = self.counters.as_dict()
+        return d
+
+
+class TwinProcess:
+    """The MuJoCo twin speaking ``rt/lowcmd`` / ``rt/lowstate`` over zenoh and the NERO
+    protocol over CAN (see the module docstring).
+
+    config: transports and firmware settings; robot, scene: the composite robot and the
+    environment (defaults: the project's); task: optional task, whose mode picks the
+    support friction, whose ``ee_wrench`` is applied from the start and whose ``q0`` is
+    the initial state unless ``q0`` is given; q0: initial Pinocchio configuration (nq,)
+    [m, xyzw, rad] (default the task's, else ``robot.nominal_stand``), zero velocity;
+    twin: a prebuilt twin (its support friction must match).
+
+    Opens the zenoh session and the CAN bus at once; :meth:`close` (or ``with``) releases
+    them. :meth:`step` and the run methods must be called from one thread; zenoh
+    callbacks and :meth:`set_ee_load` may come from any thread.
+
+    Raises:
+        ValueError: inconsistent arguments; zenoh.ZError, can.CanError, OSError,
+            ImportError: a transport could not be opened.
+    """
+
+    def __init__(self, config: TwinProcessConfig | None = None, *,
+                 robot: RobotModel | None = None, scene: Scene | None = None,
+                 task: TaskSpec | None = None, q0: np.ndarray | None = None,
+                 twin: TwinModel | None = None) -> None:
+        self.config = cfg = config if config is not None else TwinProcessConfig()
+        self.robot = robot if robot is not None else load_robot()
+        self.task = task
+        friction = cfg.support_friction or support_friction_for(task)
+        if twin is None:
+            twin = build_twin_model(self.robot, scene if scene is not None else load_scene(),
+                                    support_friction=friction)
+        elif twin.support_friction != friction:
+            raise ValueError(f"twin has support friction {twin.support_friction!r}, "
+                             f"this process needs {friction!r}")
+        self.twin = twin
+        self.model = twin.model
+        self.dt_s = float(self.model.opt.timestep)
+        self.data = twin.make_data()
+        if q0 is None:
+            q0 = task.q0 if task is not None and task.q0 is not None else self.robot.nominal_stand
+        self.q0 = self._check_q0(q0)
+        twin.set_pin_state(self.data, self.q0)
+        self.go2 = Go2Firmware(self.robot, twin, cfg.go2)
+        self.nero = NeroFirmware(self.robot, twin, cfg.nero, cfg.nero_emulator)
+        self.nero.bind(self.data)
+        self._lost_steps = max(1, int(round(cfg.go2.lost_command_s / self.dt_s)))
+        self._ee_load = np.zeros(6)
+        if task is not None:
+            self._ee_load = np.array(task.ee_wrench, dtype=float)
+        twin.set_ee_wrench(self.data, self._ee_load)
+        mujoco.mj_forward(self.model, self.data)
+
+        self._k = 0                                    # physics steps taken
+        self._cmd: Go2MotorCommand | None = None       # last accepted command
+        self._cmd_step = 0                             # boundary at which it took effect
+        self._commanded = False                        # a fresh command was in force last step
+        self._lock = threading.Lock()
+        self._pending_cmd: Go2MotorCommand | None = None
+        self._pending_load: np.ndarray | None = None
+        self._count: Counter[str] = Counter()     # written by zenoh callbacks, under _lock
+        self._rejected: Counter[str] = Counter()  # idem
+        # written by the stepping thread only
+        self._watchdog_trips = self._damping_steps = self._lowstate_published = 0
+        self._late_steps = self._clock_slips = 0
+        self._closed = False
+
+        self._session = open_session(cfg.zenoh)
+        self._subscribers: list[BytesSubscriber] = []
+        self._publisher: BytesPublisher | None = None
+        self._port: CanPort | None = None
+        try:
+            self._publisher = BytesPublisher(self._session, cfg.lowstate_key)
+            self._subscribers.append(BytesSubscriber(self._session, cfg.lowcmd_key,
+                                                     self._on_lowcmd))
+            self._subscribers.append(BytesSubscriber(self._session, cfg.load_key, self._on_load))
+            self._port = CanPort.open(cfg.can)
+        except BaseException:
+            self.close()
+            raise
+        log.info("twin process: support friction %s, zenoh listen %s connect %s, CAN %s/%s, "
+                 "load %s", friction, list(cfg.zenoh.listen_endpoints),
+                 list(cfg.zenoh.connect_endpoints), cfg.can.interface, cfg.can.channel,
+                 self._ee_load.tolist())
+
+    def _check_q0(self, q0: np.ndarray) -> np.ndarray:
+        q = self.robot.check_q(q0).copy()
+        n = float(np.linalg.norm(q[3:7]))
+        if abs(n - 1.0) > 1e-3:
+            raise ValueError(f"q0: base quaternion (x, y, z, w) has norm {n:.6g}, expected 1")
+        q[3:7] /= n
+        return q
+
+    # ------------------------------------------------------------------ zenoh callbacks
+    def _on_lowcmd(self, payload: bytes) -> None:
+        try:
+            msg = decode_lowcmd(payload)
+        except CrcMismatch:
+            with self._lock:
+                self._count["lowcmd_bad_crc"] += 1
+                self._rejected["CrcMismatch"] += 1
+            return
+        except CodecError as exc:
+            with self._lock:
+                self._count["lowcmd_malformed"] += 1
+                self._rejected[type(exc).__name__] += 1
+            return
+        if msg.head != HEAD or msg.level_flag != LEVEL_FLAG_LOW:
+            with self._lock:
+                self._count["lowcmd_malformed"] += 1
+                self._rejected["NotLowLevel"] += 1
+            return
+        cmd = Go2MotorCommand.from_lowcmd(msg)
+        with self._lock:
+            self._pending_cmd = cmd
+            self._count["lowcmd_received"] += 1
+
+    def _on_load(self, payload: bytes) -> None:
+        try:
+            wrench = parse_load(payload)
+        except LoadPayloadError as exc:
+            with self._lock:
+                self._count["load_rejected"] += 1
+            log.warning("load payload rejected: %s", exc)
+            return
+        with self._lock:
+            self._pending_load = wrench
+            self._count["load_updates"] += 1
+
+    # ------------------------------------------------------------------ inputs and state
+    def set_ee_load(self, wrench_world: Sequence[float] | np.ndarray) -> None:
+        """Set the wrench (6,) [N, N·m] applied TO the end effector (world axes, at the ee
+        origin); it takes effect at the next step boundary. Raises ValueError if not 6
+        finite numbers."""
+        w = np.array(wrench_world, dtype=float)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            raise ValueError(f"ee load must be 6 finite numbers, got {wrench_world!r}")
+        with self._lock:
+            self._pending_load = w
+
+    @property
+    def ee_load(self) -> np.ndarray:
+        """The wrench (6,) currently applied to the end effector."""
+        return self._ee_load.copy()
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time [s] = steps × dt."""
+        return self._k * self.dt_s
+
+    @property
+    def go2_command(self) -> Go2MotorCommand | None:
+        """The last accepted ``LowCmd_`` (wire order), None before the first; whether it
+        is still applied: :attr:`go2_damping`."""
+        return self._cmd
+
+    @property
+    def go2_damping(self) -> bool:
+        """True when the next step applies damping (no command, or the last is stale)."""
+        return self._cmd is None or self._k - self._cmd_step >= self._lost_steps
+
+    def pin_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q (nq,), v (nv,)) of the twin in Pinocchio's conventions."""
+        return self.twin.pin_state(self.data)
+
+    @property
+    def counters(self) -> TwinCounters:
+        """Snapshot of the counters (read it from the stepping thread: the NERO firmware
+        is not thread-safe)."""
+        with self._lock:
+            c = dict(self._count)
+            rejected = dict(self._rejected)
+        e = self.nero.emulator.counters
+        port = self._port
+        return TwinCounters(
+            steps=self._k, late_steps=self._late_steps, clock_slips=self._clock_slips,
+            lowcmd_received=c.get("lowcmd_received", 0),
+            lowcmd_bad_crc=c.get("lowcmd_bad_crc", 0),
+            lowcmd_malformed=c.get("lowcmd_malformed", 0), lowcmd_rejected_by_type=rejected,
+            watchdog_trips=self._watchdog_trips, damping_steps=self._damping_steps,
+            lowstate_published=self._lowstate_published,
+            can_received=port.received if port else 0, can_sent=port.sent if port else 0,
+            can_send_errors=port.send_errors if port else 0,
+            can_rejected=port.rejected if port else 0,
+            can_unknown=e.unknown, can_truncated=e.truncated, can_malformed=e.malformed,
+            can_foreign=e.foreign,
+            nero_ignored=e.ignored_disabled + e.ignored_estop + e.ignored_mode,
+            load_updates=c.get("load_updates", 0), load_rejected=c.get("load_rejected", 0),
+            callback_errors=sum(s.callback_errors for s in self._subscribers),
+        )
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, n: int = 1) -> None:
+        """Advance n physics steps (n × dt of simulated time), lockstep."""
+        if self._closed:
+            raise RuntimeError("TwinProcess is closed")
+        if type(n) is not int or n < 0:
+            raise ValueError(f"n must be an int >= 0, got {n!r}")
+        m, d = self.model, self.data
+        port, publisher = self._port, self._publisher
+        assert port is not None and publisher is not None
+        period = self.config.lowstate_period_steps
+        for _ in range(n):
+            # 1. inputs received since the last boundary
+            with self._lock:
+                cmd, self._pending_cmd = self._pending_cmd, None
+                load, self._pending_load = self._pending_load, None
+            if cmd is not None:
+                self._cmd, self._cmd_step = cmd, self._k
+            if load is not None:
+                self.twin.set_ee_wrench(d, load)
+                self._ee_load = load
+            # 2. NERO commands
+            port.pump(self.nero.emulator.on_frame)
+            # 3. Go2 watchdog
+            damping = self.go2_damping
+            if damping:
+                if self._commanded:
+                    self._watchdog_trips += 1
+                    log.warning("no valid LowCmd_ for %.0f ms: Go2 motors damping",
+                                1e3 * self._lost_steps * self.dt_s)
+                self._damping_steps += 1
+            self._commanded = not damping
+            # 4. firmware laws on x_k, then x_k -> x_{k+1}
+            self.go2.apply(None if damping else self._cmd, d)
+            self.nero.apply(d, self.dt_s)
+            mujoco.mj_step2(m, d)
+            mujoco.mj_step1(m, d)
+            self._k += 1
+            # 5. outputs at t_{k+1}
+            t = self._k * self.dt_s
+            if self._k % period == 0:
+                publisher.put(encode_lowstate(self.go2.lowstate(d, round(t * 1000.0))))
+                self._lowstate_published += 1
+            for frame in self.nero.emulator.step(t):
+                port.send(frame, timeout_s=0.0)
+
+    def run_lockstep(self, duration_s: float) -> TwinRunReport:
+        """Advance round(duration_s / dt) steps as fast as possible (deterministic)."""
+        if not (math.isfinite(duration_s) and duration_s >= 0):
+            raise ValueError(f"duration_s must be >= 0, got {duration_s}")
+        return self.run(duration_s=duration_s, paced=False)
+
+    def run(self, stop_event: threading.Event | None = None, duration_s: float | None = None,
+            *, paced: bool = True) -> TwinRunReport:
+        """Step until ``stop_event`` is set or ``duration_s`` [s] of simulated time have
+        passed (None: no limit); paced to the wall clock unless ``paced`` is False."""
+        if duration_s is not None and not (math.isfinite(duration_s) and duration_s >= 0):
+            raise ValueError(f"duration_s must be >= 0, got {duration_s}")
+        n_max = None if duration_s is None else int(round(duration_s / self.dt_s))
+        if n_max is None and stop_event is None:
+            raise ValueError("run: give a stop_event or a duration_s")
+        k0 = self._k
+        late = slips = 0
+        w0 = time.perf_counter()
+        anchor_wall, anchor_k = w0, k0
+        while n_max is None or self._k - k0 < n_max:
+            if stop_event is not None and stop_event.is_set():
+                break
+            self.step(1)
+            if not paced:
+                continue
+            deadline = anchor_wall + (self._k - anchor_k) * self.dt_s
+            now = time.perf_counter()
+            if now > deadline:
+                late += 1
+                if now - deadline > self.config.max_lag_s:
+                    slips += 1
+                    anchor_wall, anchor_k = now, self._k
+            else:
+                time.sleep(deadline - now)
+        wall = time.perf_counter() - w0
+        self._late_steps += late
+        self._clock_slips += slips
+        steps = self._k - k0
+        sim = steps * self.dt_s
+        report = TwinRunReport(steps=steps, sim_time_s=sim, wall_time_s=wall,
+                               real_time_factor=sim / wall if wall > 0 else float("inf"),
+                               paced=paced, late_steps=late, clock_slips=slips,
+                               counters=self.counters)
+        log.info("twin ran %d steps (%.3f s simulated) in %.3f s: RTF %.2f, %d late steps",
+                 steps, sim, wall, report.real_time_factor, late)
+        return report
+
+    # ------------------------------------------------------------------ shutdown
+    def close(self) -> None:
+        """Undeclare the zenoh entities, close the session and shut the CAN bus down
+        (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        for s in self._subscribers:
+            try:
+                s.close()
+            except Exception:  # a half-closed session must not stop the shutdown
+                log.exception("closing subscriber %s failed", s.key)
+        if self._publisher is not None:
+            try:
+                self._publisher.close()
+            except Exception:
+                log.exception("closing the lowstate publisher failed")
+        try:
+            self._session.close()
+        except Exception:
+            log.exception("closing the zenoh session failed")
+        if self._port is not None:
+            try:
+                self._port.close()
+            except Exception:
+                log.exception("shutting the CAN bus down failed")
+        log.info("twin process closed after %d steps", self._k)
+
+    def __enter__(self) -> TwinProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,462 @@
+"""The twin process end to end: a real zenoh session on loopback (free port, no multicast
+scouting) and a python-can ``virtual`` bus, the twin in lockstep, a client in the test.
+
+The client holds the nominal stand the way a controller would: LowCmd_ in wire order with
+kp/kd and the contact-consistent gravity feed-forward of :mod:`ctcs.twin.stand`; the arm
+over CAN (enable, mode, positions). Joint-order checks compare the wire against MuJoCo
+joints looked up by NAME, a path independent of :class:`ctcs.model.JointOrder`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import math
+import socket
+import threading
+import time
+import uuid
+from contextlib import redirect_stdout
+
+import mujoco
+import numpy as np
+import pytest
+
+from ctcs.model import GO2_WIRE_ORDER
+from ctcs.model.joint_order import NERO_JOINTS
+from ctcs.model.rotations import rpy_to_matrix
+from ctcs.twin.firmware import Go2MotorCommand, go2_motor_law, rpy_from_matrix
+from ctcs.twin.process import (
+    LOAD_KEY,
+    LoadPayloadError,
+    TwinProcess,
+    TwinProcessConfig,
+    parse_load,
+    support_friction_for,
+)
+from ctcs.twin.stand import StandGains, contact_gravity_compensation
+from firmware_bridge.codecs import (
+    ArmStatus,
+    EmergencyStop,
+    EnableCommand,
+    JointFeedback,
+    ModeCommand,
+    MotorHighSpeed,
+    decode_frame,
+    decode_lowstate,
+    encode_joint_commands,
+    encode_lowcmd,
+    make_lowcmd,
+)
+from firmware_bridge.codecs.nero_can import EstopAction
+from firmware_bridge.transports import (
+    BytesPublisher,
+    BytesSubscriber,
+    CanConfig,
+    CanPort,
+    ZenohConfig,
+    open_session,
+    wait_for_peers,
+)
+
+G = 9.81
+WAIT_S = 5.0  # longest wait for a zenoh delivery
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait(predicate, timeout_s: float = WAIT_S) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.0002)
+    return True
+
+
+class Rig:
+    """A twin process plus a client (zenoh session, CAN bus) talking to it."""
+
+    def __init__(self, robot, scene, twin, **process_kwargs) -> None:
+        endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        channel = f"twin-test-{uuid.uuid4().hex[:8]}"
+        cfg = TwinProcessConfig(zenoh=ZenohConfig(listen_endpoints=(endpoint,),
+                                                  scouting_delay_s=0.0),
+                                can=CanConfig(interface="virtual", channel=channel))
+        self.robot, self.scene = robot, scene
+        self.proc = TwinProcess(cfg, robot=robot, scene=scene, twin=twin, **process_kwargs)
+        self.client = open_session(ZenohConfig(connect_endpoints=(endpoint,),
+                                               scouting_delay_s=0.0))
+        assert wait_for_peers(self.client)
+        self.lowcmd = BytesPublisher(self.client, "rt/lowcmd")
+        self.load = BytesPublisher(self.client, LOAD_KEY)
+        self.states: list[bytes] = []
+        self.state_sub = BytesSubscriber(self.client, "rt/lowstate", self.states.append)
+        assert self.lowcmd.wait_for_subscribers() and self.load.wait_for_subscribers()
+        self.bus = CanPort.open(CanConfig(interface="virtual", channel=channel))
+        self.frames: list = []
+        # The stand command: nominal joints, StandGains, gravity feed-forward at q0.
+        jo = robot.joint_order
+        q0 = robot.nominal_stand
+        gc = contact_gravity_compensation(robot, q0, mu=scene.ground_mu)
+        assert gc.is_optimal
+        kp, kd = StandGains().arrays(robot)
+        legs = jo.leg_indices
+        self.stand = dict(q=jo.legs_tree_to_wire(q0[7:][legs]),
+                          kp=jo.legs_tree_to_wire(kp[legs]), kd=jo.legs_tree_to_wire(kd[legs]),
+                          tau=jo.legs_tree_to_wire(gc.tau_Nm[legs]))
+        self.stand_bytes = encode_lowcmd(make_lowcmd(**{k: v.tolist()
+                                                        for k, v in self.stand.items()}))
+
+    # ---- Go2 side
+    def publish(self, payload: bytes, counter: str = "lowcmd_received") -> None:
+        """Publish on rt/lowcmd and wait until the twin has counted it under ``counter``."""
+        n = getattr(self.proc.counters, counter)
+        self.lowcmd.put(payload)
+        assert _wait(lambda: getattr(self.proc.counters, counter) > n), f"no {counter}"
+
+    def hold(self, duration_s: float, every: int = 5) -> float:
+        """Stand for duration_s, a fresh command every ``every`` steps (10 ms); returns the
+        largest base height deviation [m] from the start."""
+        p = self.proc
+        z0 = float(p.data.qpos[2])
+        drift = 0.0
+        for _ in range(int(round(duration_s / p.dt_s / every))):
+            self.publish(self.stand_bytes)
+            p.step(every)
+            drift = max(drift, abs(float(p.data.qpos[2]) - z0))
+            self.frames.extend(self.bus.poll(100_000))
+        return drift
+
+    def last_state(self):
+        """The LowState_ of the twin's current tick (waits for it; CRC checked)."""
+        tick = round(self.proc.time_s * 1000)
+        assert _wait(lambda: self.states and decode_lowstate(self.states[-1]).tick == tick)
+        return decode_lowstate(self.states[-1])
+
+    # ---- NERO side
+    def arm_hold(self, q_arm: np.ndarray) -> None:
+        for f in (EnableCommand().to_frame(), ModeCommand().to_frame(),
+                  *encode_joint_commands(q_arm)):
+            self.bus.send(f)
+
+    def close(self) -> None:
+        self.state_sub.close()
+        self.lowcmd.close()
+        self.load.close()
+        self.client.close()
+        self.bus.close()
+        self.proc.close()
+
+
+@pytest.fixture()
+def rig(robot, scene, twin):
+    r = Rig(robot, scene, twin)
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+def _mj_qpos(m: mujoco.MjModel, d: mujoco.MjData, name: str) -> float:
+    return float(d.qpos[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]])
+
+
+def _mj_qvel(m: mujoco.MjModel, d: mujoco.MjData, name: str) -> float:
+    return float(d.qvel[m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]])
+
+
+def _mj_force(m: mujoco.MjModel, d: mujoco.MjData, name: str) -> float:
+    return float(d.actuator_force[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR,
+                                                    f"{name}_motor")])
+
+
+# ------------------------------------------------------------------------- pure parts
+def test_motor_law_clips_and_needs_servo_mode():
+    rng = np.random.default_rng(3)
+    q, dq = rng.normal(size=12), rng.normal(size=12)
+    limit = np.full(12, 23.7)
+    cmd = Go2MotorCommand(mode=[1] * 11 + [0], q=rng.normal(size=12), dq=rng.normal(size=12),
+                          tau=rng.normal(size=12), kp=np.full(12, 20.0), kd=np.full(12, 0.5))
+    tau = go2_motor_law(cmd, q, dq, limit)
+    ref = np.clip(20.0 * (cmd.q - q) + 0.5 * (cmd.dq - dq) + cmd.tau, -23.7, 23.7)
+    np.testing.assert_allclose(tau[:11], ref[:11], rtol=0, atol=1e-12)
+    assert tau[11] == 0.0
+    big = Go2MotorCommand(mode=[1] * 12, q=np.full(12, 10.0), dq=np.zeros(12),
+                          tau=np.zeros(12), kp=np.full(12, 100.0), kd=np.zeros(12))
+    np.testing.assert_array_equal(go2_motor_law(big, np.zeros(12), np.zeros(12), limit), limit)
+    with pytest.raises(ValueError):
+        Go2MotorCommand(mode=[1] * 12, q=[math.nan] * 12, dq=[0] * 12, tau=[0] * 12,
+                        kp=[0] * 12, kd=[0] * 12)
+
+
+def test_rpy_from_matrix_inverts_rpy_to_matrix(rng):
+    for _ in range(50):
+        rpy = rng.uniform([-math.pi, -1.5, -math.pi], [math.pi, 1.5, math.pi])
+        np.testing.assert_allclose(rpy_from_matrix(rpy_to_matrix(*rpy)), rpy, atol=1e-12)
+
+
+def test_parse_load():
+    np.testing.assert_array_equal(parse_load(b'{"ee_wrench": [1, 2, 3, 4, 5, 6.5]}'),
+                                  [1, 2, 3, 4, 5, 6.5])
+    parse_load(b'{"schema": "ctcs.twin.load/1", "ee_wrench": [0, 0, 0, 0, 0, 0]}')
+    for bad in (b"", b"{", b"[1, 2]", b'{"ee_wrench": [1, 2, 3]}',
+                b'{"ee_wrench": [NaN, 0, 0, 0, 0, 0]}', b'{"ee_wrench": [1e999, 0, 0, 0, 0, 0]}',
+                b'{"ee_wrench": [true, 0, 0, 0, 0, 0]}', b'{"ee_wrench": "six"}',
+                b'{"ee_wrench": [0, 0, 0, 0, 0, 0], "extra": 1}',
+                b'{"ee_wrench": [0, 0, 0, 0, 0, 0], "ee_wrench": [1, 0, 0, 0, 0, 0]}',
+                b'{"schema": "ctcs.twin.load/2", "ee_wrench": [0, 0, 0, 0, 0, 0]}',
+                b"\xff\xfe", b"{}"):
+        with pytest.raises(LoadPayloadError):
+            parse_load(bad)
+
+
+def test_support_friction_follows_the_task_mode():
+    from ctcs.task import preset
+
+    assert support_friction_for(None) == "static"
+    assert support_friction_for(preset("paper/sticking/0/10")) == "static"
+    assert support_friction_for(preset("paper/walking/0/10")) == "kinetic"
+
+
+# ------------------------------------------------------------------------- end to end
+def test_a_stands_on_lowcmd_and_reports_state_in_wire_order(rig):
+    p, robot = rig.proc, rig.robot
+    m, d = p.model, p.data
+    q_arm0 = robot.nominal_stand[7:][robot.joint_order.arm_indices]
+    rig.arm_hold(q_arm0)
+    drift = rig.hold(3.0)
+    c = p.counters
+    assert drift < 0.02, f"base height drift {drift:.4f} m"
+    assert c.steps == 1500 and c.lowcmd_received == 300 and c.lowcmd_bad_crc == 0
+    assert c.watchdog_trips == 0 and c.damping_steps == 0 and c.callback_errors == 0
+    assert c.lowstate_published == 1500 and c.can_unknown == 0 and c.nero_ignored == 0
+    # The arm tracks the CAN targets (gravity feed-forward + PD).
+    assert p.nero.emulator.targets() is not None
+    np.testing.assert_allclose([_mj_qpos(m, d, n) for n in NERO_JOINTS], q_arm0, atol=0.01)
+
+    ls = rig.last_state()  # decode_lowstate checks the CRC
+    assert ls.tick == 3000
+    for slot, name in enumerate(GO2_WIRE_ORDER):
+        ms = ls.motor_state[slot]
+        assert ms.q == pytest.approx(_mj_qpos(m, d, name), abs=1e-6), name
+        assert ms.dq == pytest.approx(_mj_qvel(m, d, name), abs=1e-5), name
+        assert ms.tau_est == pytest.approx(_mj_force(m, d, name), abs=1e-5), name
+    # IMU: the imu link is not rotated in the base, so its quaternion is the base's (wxyz).
+    quat = np.array(ls.imu_state.quaternion)
+    np.testing.assert_allclose(quat * np.sign(quat[0]), d.qpos[3:7] * np.sign(d.qpos[3]),
+                               atol=1e-6)
+    assert ls.imu_state.accelerometer[2] == pytest.approx(G, abs=0.05)  # specific force at rest
+    assert np.abs(ls.imu_state.rpy[:2]).max() < 0.02
+    # Foot forces (FR, FL, RR, RL) carry the robot's weight; front feet carry the arm.
+    assert sum(ls.foot_force) == pytest.approx(robot.total_mass_kg * G, rel=0.03)
+    assert min(ls.foot_force) > 10
+    for slot, leg in enumerate(("FR", "FL", "RR", "RL")):  # each foot by its sensor name
+        sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, f"{leg}_foot_touch")
+        assert ls.foot_force[slot] == round(float(d.sensordata[m.sensor_adr[sid]])), leg
+
+    # NERO feedback on the bus: positions and currents of J1..J7, by name.
+    fb, cur = {}, {}
+    for msg in rig.frames:
+        f = decode_frame(msg)
+        if isinstance(f, JointFeedback):
+            fb.update(zip(f.joints, f.positions_rad))
+        elif isinstance(f, MotorHighSpeed):
+            cur[f.joint] = f.current_raw / 1000.0
+    assert sorted(fb) == list(range(1, 8)) and sorted(cur) == list(range(1, 8))
+    for j, name in enumerate(NERO_JOINTS, start=1):
+        assert fb[j] == pytest.approx(_mj_qpos(m, d, name), abs=5e-5), name
+        kt = p.config.nero.torque_constant_Nm_per_A[j - 1]
+        assert cur[j] == pytest.approx(abs(_mj_force(m, d, name)) / kt, abs=0.05), name
+
+
+def test_b_bad_crc_is_dropped_and_the_previous_command_stays(rig):
+    p = rig.proc
+    rig.hold(0.1)
+    before = p.go2_command
+    raw = bytearray(encode_lowcmd(make_lowcmd(q=[0.0] * 12, kp=[0.0] * 12, kd=[0.0] * 12)))
+    raw[-1] ^= 0x5A  # the crc word is the last 4 bytes of the sample
+    rig.publish(bytes(raw), counter="lowcmd_bad_crc")
+    rig.publish(rig.stand_bytes[:-8], counter="lowcmd_malformed")  # truncated
+    q, dq = (a.copy() for a in p.go2.joint_state(p.data))
+    p.step(1)
+    c = p.counters
+    assert c.lowcmd_bad_crc == 1 and c.lowcmd_malformed == 1
+    assert c.lowcmd_rejected_by_type == {"CrcMismatch": 1, "TruncatedMessage": 1}
+    assert p.go2_command is before and not p.go2_damping
+    np.testing.assert_allclose(p.go2.tau_Nm, go2_motor_law(before, q, dq, p.go2.torque_limit_Nm),
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(before.kp, rig.stand["kp"], rtol=1e-6)
+
+
+def test_c_no_lowcmd_for_50_ms_means_damping(rig):
+    p = rig.proc
+    assert p.go2_damping  # nothing received yet: damping from the start
+    rig.hold(0.1)
+    rig.publish(rig.stand_bytes)
+    p.step(1)  # the command takes effect at this boundary
+    p.step(23)
+    assert not p.go2_damping  # 24 steps = 48 ms old
+    p.step(1)
+    assert p.go2_damping      # 25 steps = 50 ms old: the next step damps
+    q, dq = (a.copy() for a in p.go2.joint_state(p.data))
+    p.step(1)
+    kd = p.config.go2.damping_kd_Nms_per_rad
+    np.testing.assert_allclose(p.go2.tau_Nm, np.clip(-kd * dq, -p.go2.torque_limit_Nm,
+                                                     p.go2.torque_limit_Nm), rtol=0, atol=1e-12)
+    assert p.counters.watchdog_trips == 1
+    # Damping has no stiffness: the robot sinks.
+    z = float(p.data.qpos[2])
+    p.step(250)
+    assert float(p.data.qpos[2]) < z - 0.01
+    ls = rig.last_state()
+    np.testing.assert_allclose([m.tau_est for m in ls.motor_state[:12]], p.go2.tau_Nm, atol=1e-5)
+    # A fresh command ends the damping at once (no latch in the firmware).
+    rig.publish(rig.stand_bytes)
+    p.step(1)
+    assert not p.go2_damping and p.counters.watchdog_trips == 1
+
+
+def test_d_nero_estop_over_can_damps_the_arm(rig):
+    p, robot = rig.proc, rig.robot
+    rig.arm_hold(robot.nominal_stand[7:][robot.joint_order.arm_indices])
+    rig.hold(0.1)
+    assert p.nero.emulator.targets() is not None and p.nero.q_ref is not None
+    rig.bus.send(EmergencyStop(EstopAction.STOP).to_frame())
+    dq = p.data.qvel[p.nero.dof_adr].copy()
+    p.step(1)
+    assert p.nero.emulator.targets() is None and p.nero.q_ref is None
+    kd = np.array(p.config.nero.damping_kd_Nms_per_rad)
+    np.testing.assert_allclose(p.nero.tau_Nm, np.clip(-kd * dq, -p.nero.torque_limit_Nm,
+                                                      p.nero.torque_limit_Nm), rtol=0, atol=1e-12)
+    rig.hold(0.1)
+    status = [decode_frame(f) for f in rig.frames if f.arbitration_id == ArmStatus.ID]
+    assert status[-1].arm_status == 0x01  # e-stop reported on 0x2A1
+    # Joint commands are ignored while e-stopped; resume holds where the arm is.
+    rig.arm_hold(np.zeros(7))
+    p.step(1)
+    assert p.nero.emulator.targets() is None and p.counters.nero_ignored > 0
+    rig.bus.send(EmergencyStop(EstopAction.RESUME).to_frame())
+    q_now = p.data.qpos[p.nero.qpos_adr].copy()
+    p.step(1)
+    np.testing.assert_allclose(p.nero.emulator.targets(), q_now, atol=1e-9)
+
+
+def test_e_load_from_zenoh_appears_in_the_wrist_sensor(rig):
+    p, robot = rig.proc, rig.robot
+    rig.arm_hold(robot.nominal_stand[7:][robot.joint_order.arm_indices])
+    rig.hold(0.1)
+    np.testing.assert_allclose(p.twin.measured_ee_wrench(p.data), 0.0, atol=1e-9)
+    wrench = [5.0, -3.0, -20.0, 0.5, 0.2, -0.1]
+    n = p.counters.load_updates
+    rig.load.put(json.dumps({"ee_wrench": wrench}).encode())
+    assert _wait(lambda: p.counters.load_updates == n + 1)
+    rig.hold(0.2)
+    np.testing.assert_array_equal(p.ee_load, wrench)
+    np.testing.assert_allclose(p.twin.measured_ee_wrench(p.data), wrench, atol=1e-3)
+    bad = [b"{", b'{"ee_wrench": [1, 2, 3]}', b'{"ee_wrench": [NaN, 0, 0, 0, 0, 0]}',
+           b'{"ee_wrench": [0, 0, 0, 0, 0, 0], "extra": 1}',
+           b'{"ee_wrench": [true, 0, 0, 0, 0, 0]}']
+    for payload in bad:
+        rig.load.put(payload)
+    assert _wait(lambda: p.counters.load_rejected == len(bad))
+    rig.hold(0.02)
+    assert p.counters.load_updates == n + 1
+    np.testing.assert_array_equal(p.ee_load, wrench)
+    # The local setter goes through the same boundary rule.
+    p.set_ee_load(np.zeros(6))
+    p.step(1)
+    np.testing.assert_allclose(p.twin.measured_ee_wrench(p.data), 0.0, atol=1e-3)
+    with pytest.raises(ValueError):
+        p.set_ee_load([0.0] * 5)
+
+
+def test_lockstep_is_deterministic_and_real_time_is_paced(robot, scene, twin):
+    finals = []
+    for _ in range(2):
+        r = Rig(robot, scene, twin)
+        try:
+            r.arm_hold(robot.nominal_stand[7:][robot.joint_order.arm_indices])
+            r.hold(0.1)
+            r.proc.run_lockstep(0.05)  # no commands: the watchdog trips midway
+            finals.append(r.proc.data.qpos.copy())
+        finally:
+            r.close()
+    np.testing.assert_array_equal(finals[0], finals[1])
+
+    r = Rig(robot, scene, twin)
+    try:
+        stop = threading.Event()
+        timer = threading.Timer(0.3, stop.set)
+        timer.start()
+        rep = r.proc.run(stop)
+        timer.join()
+        assert rep.wall_time_s > 0.29
+        assert rep.steps == r.proc.counters.steps > 0
+        # Paced: never ahead of the wall clock (by more than a step); behind only when the
+        # machine stalls the loop (each stall beyond max_lag_s is a clock slip).
+        assert rep.sim_time_s <= rep.wall_time_s + r.proc.dt_s
+        assert rep.real_time_factor > 0.1, rep
+        assert rep.late_steps <= rep.steps
+    finally:
+        r.close()
+
+
+def test_task_sets_friction_and_load(robot, scene, twin_kinetic):
+    from ctcs.task import preset
+
+    task = preset("paper/walking/4/30")  # +z, 30 N
+    r = Rig(robot, scene, twin_kinetic, task=task)
+    try:
+        assert r.proc.twin.support_friction == "kinetic"
+        np.testing.assert_array_equal(r.proc.ee_load, task.ee_wrench)
+        r.proc.step(1)
+        # No commands: the arm starts to fall under damping. The F/T reading is from the
+        # step's acceleration stage, the site orientation one step later: |ω| dt |f| apart.
+        np.testing.assert_allclose(r.proc.twin.measured_ee_wrench(r.proc.data), task.ee_wrench,
+                                   atol=0.05)
+    finally:
+        r.close()
+    with pytest.raises(ValueError, match="support friction"):
+        TwinProcess(TwinProcessConfig(), robot=robot, scene=scene, twin=twin_kinetic)
+
+
+# ------------------------------------------------------------------------- command line
+def _twin_cli(argv: list[str]) -> tuple[int, str]:
+    from ctcs.cli.twin_cmd import add_parser
+
+    parser = argparse.ArgumentParser(prog="ctcs")
+    add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(argv)
+    out = io.StringIO()
+    with redirect_stdout(out):
+        code = args.func(args)
+    return code, out.getvalue()
+
+
+def test_cli_lockstep_json_summary(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    channel = f"twin-cli-{uuid.uuid4().hex[:8]}"
+    code, out = _twin_cli(["twin", "--zenoh-endpoint", endpoint, "--can-interface", "virtual",
+                           "--can-channel", channel, "--preset", "paper/sticking/0/10",
+                           "--q0", "nominal", "--duration", "0.2", "--lockstep", "--json"])
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["status"] == "ok" and doc["mode"] == "lockstep" and doc["stopped_by"] == "duration"
+    assert doc["support_friction"] == "static" and doc["ee_load"] == [10.0, 0, 0, 0, 0, 0]
+    assert doc["steps"] == 100 and doc["counters"]["steps"] == 100
+    assert doc["counters"]["lowstate_published"] == 100 and doc["real_time_factor"] > 0
+    bad_q0 = tmp_path / "q0.json"
+    bad_q0.write_text("[1, 2, 3]")
+    for argv, match in ((["--q0", "bogus"], "--q0"), (["--q0", str(bad_q0)], "--q0"),
+                        (["--duration", "-1"], "--duration"),
+                        (["--zenoh-endpoint", "nonsense"], "nonsense"),
+                        (["--preset", "paper/nope/0/1"], "preset")):
+        with pytest.raises(ValueError, match=match):
+            _twin_cli(["twin", "--can-interface", "virtual", "--lockstep", "--duration", "0.01",
+                       *argv])
