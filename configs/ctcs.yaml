@@ -19,7 +19,8 @@ lp:
   support_force_max_N: 300.0
   base_lin_accel_max_mps2: 0.5   # |a_lin| per axis in trot phases
   base_ang_accel_max_radps2: 3.0 # |α| per axis in trot phases
-  epsilon_per_N: 1.0e-6      # secondary cost ε·‖contact forces‖₁ (uniqueness of the optimum)
+  epsilon_per_N: 1.0e-5      # secondary cost ε(1+ζ_k)·‖·‖₁ on forces, rates, accelerations (uniqueness)
+  rhs_perturbation_N: 1.0e-6 # generic perturbation of the base-row rhs (anti-degeneracy) [N, N·m]
   t_max_wrench_N: 1000.0     # cap of a wrench reserve (scaled N)
   t_max_reach_m: 1.0         # cap of a reach reserve
   t_max_mobility_mps: 1.0    # cap of a mobility increase (the decrease is capped at |v_b^d|)
@@ -50,9 +51,10 @@ candidates:
 ctcs:
   W_theta: {arm_rad: 1.0, base_m: 20.0, attitude_rad: 5.0, foot_m: 10.0}  # W_θ diagonal weights (per unit²)
   w_J: 1.0                    # weight of ‖ΔJ_c‖_F²
-  delta_grp: 0.6              # Δ_grp, maximum group diameter (units of d)
-  tau_nd: 1.0e-7              # R1 nondegeneracy margin
+  delta_grp: 2.0              # Δ_grp, maximum group diameter (units of d)
+  tau_nd: 1.0e-9              # R1 nondegeneracy margin (reduced costs are of order ε·Δζ ≥ ~1e-7)
   r_min: {wrench: 1.0, reach: 0.005, mobility: 0.005}   # R2 floors [N scaled, m, m/s]
-  eps_pr: {wrench: 1.0, reach: 0.01, mobility: 0.01}    # probe tolerances
-  eps_x: {wrench: 1.0, reach: 0.01, mobility: 0.01}     # cross-anchor tolerances
-  n_short: 20                 # shortlist evaluated exactly
+  eps_pr: {wrench: 15.0, reach: 0.15, mobility: 0.05}   # probe tolerances [N scaled, m, m/s] (≈ p90 of measured probe errors)
+  eps_x: {wrench: 15.0, reach: 0.15, mobility: 0.05}    # cross-anchor tolerances [N scaled, m, m/s]
+  n_short: 300                # shortlist evaluated exactly
+  fixed_contact_surface: wall # Fixed-Contact baseline: the candidate nearest the nominal θ here

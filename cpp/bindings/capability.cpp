@@ -90,6 +90,7 @@ void bind_capability(py::module_& m) {
       .def_readwrite("epsilon_per_N", &LpLimits::epsilon_per_N)
       .def_readwrite("epsilon_velocity", &LpLimits::epsilon_velocity)
       .def_readwrite("epsilon_accel", &LpLimits::epsilon_accel)
+      .def_readwrite("rhs_perturbation_N", &LpLimits::rhs_perturbation_N)
       .def_readwrite("t_max_wrench_N", &LpLimits::t_max_wrench_N)
       .def_readwrite("t_max_reach_m", &LpLimits::t_max_reach_m)
       .def_readwrite("t_max_mobility_mps", &LpLimits::t_max_mobility_mps);
@@ -145,6 +146,65 @@ void bind_capability(py::module_& m) {
           "Exact evaluation of N candidates: arrays (N, phases, LPs) of status, reserve t, margin, "
           "iterations (GIL released, multi-threaded)")
       .def(
+          "gradients",
+          [](const capability::Evaluator& e,
+             const Eigen::Ref<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>& q,
+             const Eigen::Ref<const Eigen::VectorXi>& robot_point,
+             const Eigen::Ref<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>& normal,
+             const Eigen::Ref<const Eigen::VectorXd>& mu_s, const Eigen::Ref<const Eigen::VectorXd>& mu_k,
+             const Eigen::Ref<const Eigen::Matrix<bool, Eigen::Dynamic, 1>>& present, bool walking,
+             const Eigen::VectorXd& wrench, const Eigen::Vector3d& v_b, const Eigen::Matrix3d& R_T,
+             double ell_w_m, double tau_s, const std::vector<unsigned>& phases,
+             const py::array_t<double, py::array::c_style | py::array::forcecast>& Y, int threads) {
+            if (Y.ndim() != 3 || Y.shape(0) != q.rows() || Y.shape(1) != e.model().nv)
+              throw std::invalid_argument("Y must have shape (N, nv, n_theta)");
+            const int N = static_cast<int>(Y.shape(0)), nv = static_cast<int>(Y.shape(1)),
+                      nt = static_cast<int>(Y.shape(2));
+            Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> Ym =
+                Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+                    Y.data(), N, nv * nt);
+            capability::BatchRequest req;
+            req.q = q;
+            req.supports = make_supports(robot_point, normal, mu_s, mu_k, present);
+            req.task = make_task(walking, wrench, v_b, R_T, ell_w_m, tau_s);
+            req.phases = phases;
+            req.threads = threads;
+            capability::Evaluator::GradientResult r;
+            {
+              py::gil_scoped_release release;
+              r = e.gradients(req, Ym, nt);
+            }
+            const py::ssize_t P = r.exact.num_phases, L = r.exact.num_lps;
+            const std::vector<py::ssize_t> shape{N, P, L};
+            py::dict d;
+            d["status"] = as_array(std::move(r.exact.status), shape);
+            d["value"] = as_array(std::move(r.exact.value), shape);
+            d["margin"] = as_array(std::move(r.exact.margin), shape);
+            d["iterations"] = as_array(std::move(r.exact.iterations), shape);
+            d["grad"] = as_array(std::move(r.grad), {N, P, L, nt});
+            d["lp_solves"] = r.exact.lp_solves;
+            return d;
+          },
+          py::arg("q"), py::arg("robot_point"), py::arg("normal"), py::arg("mu_static"),
+          py::arg("mu_kinetic"), py::arg("present"), py::arg("walking"), py::arg("ee_wrench"),
+          py::arg("base_velocity"), py::arg("R_T"), py::arg("ell_w_m"), py::arg("tau_s"),
+          py::arg("phases"), py::arg("Y"), py::arg("threads") = 2,
+          "Exact evaluation plus d(reserve)/dθ (N, P, L, nθ) along the columns of Y (N, nv, nθ)")
+      .def(
+          "support_jacobians",
+          [](const capability::Evaluator& e,
+             const Eigen::Ref<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>& q,
+             const std::vector<int>& robot_point, int threads) {
+            std::vector<double> J;
+            {
+              py::gil_scoped_release release;
+              J = e.support_jacobians(q, robot_point, threads);
+            }
+            return as_array(std::move(J), {q.rows(), 3, e.model().nv});
+          },
+          py::arg("q"), py::arg("robot_point"), py::arg("threads") = 2,
+          "Support-point Jacobians (N, 3, nv), LOCAL_WORLD_ALIGNED")
+      .def(
           "solve_one",
           [](const capability::Evaluator& e, const Eigen::VectorXd& q, int robot_point,
              const Eigen::Vector3d& normal, double mu_s, double mu_k, bool present, bool walking,
@@ -154,6 +214,10 @@ void bind_capability(py::module_& m) {
             s.present = present;
             s.robot_point = robot_point;
             s.normal = normal;
+            if (!normal.allFinite() || std::abs(normal.norm() - 1.0) > 1e-9)
+              throw std::invalid_argument("support normal must be a unit vector");
+            if (robot_point < 0 || robot_point > 1)
+              throw std::invalid_argument("robot_point must be 0 (plate_face) or 1 (plate_edge)");
             s.mu_static = mu_s;
             s.mu_kinetic = mu_k;
             const auto task = make_task(walking, wrench, v_b, R_T, ell_w_m, tau_s);
@@ -165,6 +229,13 @@ void bind_capability(py::module_& m) {
             d["status"] = static_cast<int>(pair.status);
             d["value"] = pair.value;
             d["margin"] = pair.margin;
+            d["primal_margin"] = pair.primal_margin;
+            d["dual_margin"] = pair.dual_margin;
+            std::vector<int> cs, rs;
+            for (auto b : pair.basis.col_status) cs.push_back(static_cast<int>(b));
+            for (auto b : pair.basis.row_status) rs.push_back(static_cast<int>(b));
+            d["col_status"] = cs;
+            d["row_status"] = rs;
             d["x"] = pair.x;
             d["y"] = pair.y;
             d["z"] = pair.z;

@@ -54,6 +54,7 @@ class LpConfig:
     base_lin_accel_max_mps2: float
     base_ang_accel_max_radps2: float
     epsilon_per_N: float
+    rhs_perturbation_N: float
     t_max_wrench_N: float
     t_max_reach_m: float
     t_max_mobility_mps: float
@@ -93,6 +94,7 @@ class CtcsConfig:
     eps_pr: dict[str, float]
     eps_x: dict[str, float]
     n_short: int
+    fixed_contact_surface: str
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,7 @@
 #include "ctcs/capability/evaluator.hpp"
 
 #include <atomic>
+#include <memory>
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
@@ -105,6 +106,10 @@ BatchResult Evaluator::evaluate(const BatchRequest& req) const {
           }
           const int sh = static_cast<int>(spec.shape());
           const int n = w.problem.num_col(), m = w.problem.num_row();
+          if (!lp::validate(w.problem.view()).empty()) {
+            out.status[idx] = static_cast<std::int8_t>(EvalStatus::kInvalidData);
+            continue;
+          }
           const lp::Basis* warm =
               w.have_basis[sh] && w.basis_n[sh] == n && w.basis_m[sh] == m ? &w.basis[sh] : nullptr;
           w.solver.solve(w.problem.view(), warm, w.result);
@@ -159,6 +164,9 @@ LpPair Evaluator::solve_one(const Eigen::VectorXd& q, const SupportData& support
   pair.status = from_lp(r, t, w.wb.t_max(task, spec), spec.kind != LpKind::kFeasibility);
   pair.value = t;
   pair.margin = r.margin;
+  pair.primal_margin = r.primal_margin;
+  pair.dual_margin = r.dual_margin;
+  pair.basis = r.basis;
   pair.x = r.x;
   pair.y = r.y;
   pair.z = r.z;
@@ -207,6 +215,145 @@ Eigen::VectorXd Evaluator::dreserve_dq(const Eigen::VectorXd& q, const SupportDa
     grad[k] = -(Lp - Lm) / (2.0 * h);
   }
   return grad;
+}
+
+namespace {
+
+/// Runs body(i, state) for i in [0, N) on up to `threads` threads; each thread owns one
+/// state made by make_state() (scratch that must not be shared).
+template <typename MakeState, typename F>
+void parallel_for(int N, int threads, MakeState&& make_state, F&& body) {
+  std::atomic<int> next{0};
+  auto run = [&]() {
+    auto state = make_state();
+    for (int i = next++; i < N; i = next++) body(i, *state);
+  };
+  const int t = std::max(1, std::min(threads, N));
+  if (t == 1) {
+    run();
+    return;
+  }
+  std::vector<std::thread> pool;
+  for (int k = 0; k < t; ++k) pool.emplace_back(run);
+  for (auto& th : pool) th.join();
+}
+
+double lagrangian(const lp::LpProblem& P, const Eigen::VectorXd& x, const Eigen::VectorXd& y) {
+  double L = P.c.dot(x);
+  for (int r = 0; r < P.num_row(); ++r) {
+    const double yr = y[r];
+    if (yr == 0.0) continue;
+    const double bound = yr > 0 ? P.row_lo[r] : P.row_hi[r];
+    L -= yr * (P.A.row(r).dot(x) - bound);
+  }
+  return L;
+}
+
+}  // namespace
+
+Evaluator::GradientResult Evaluator::gradients(
+    const BatchRequest& req,
+    const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>& Y, int n_theta,
+    double h) const {
+  const int N = static_cast<int>(req.q.rows()), nv = model_.nv;
+  if (Y.rows() != N || Y.cols() != nv * n_theta)
+    throw std::invalid_argument("gradients: Y must be (N, nv * n_theta)");
+  if (!Y.allFinite()) throw std::invalid_argument("gradients: Y has NaN or inf");
+  GradientResult out;
+  out.exact = evaluate(req);  // statuses and values (validates the request)
+  out.n_theta = n_theta;
+  const int P = out.exact.num_phases, L = out.exact.num_lps;
+  out.grad.assign(static_cast<size_t>(N) * P * L * n_theta, 0.0);
+  const auto& specs = lps(req.task.walking);
+  bool any_trot = false;
+  for (unsigned s : req.phases) any_trot = any_trot || popcount4(s) < 4;
+
+  std::atomic<long long> solves{0};
+  struct GradState {
+    GradState(const pinocchio::Model& m, const LpLimits& l) : wb(m, l), solver(96, 200) {}
+    WholeBodyLp wb;
+    lp::Solver solver;
+    Kinematics kin;
+  };
+  parallel_for(N, req.threads, [&] { return std::make_unique<GradState>(model_, limits_); },
+               [&](int i, GradState& st) {
+    WholeBodyLp& wb = st.wb;
+    lp::Solver& solver = st.solver;
+    Kinematics& kin = st.kin;
+    const Eigen::VectorXd q = req.q.row(i).transpose();
+    const SupportData& sup = req.supports[i];
+    wb.prepare(q, sup.robot_point, any_trot, kin);
+    struct Item {
+      int p, l;
+      unsigned stance;
+      bool trot;
+      RowMask mask;
+      Eigen::VectorXd x, y;
+    };
+    std::vector<Item> items;
+    lp::LpProblem prob;
+    for (int p = 0; p < P; ++p) {
+      const unsigned stance = req.phases[p];
+      const bool trot = popcount4(stance) < 4;
+      for (int l = 1; l < L; ++l) {
+        const size_t idx = (static_cast<size_t>(i) * P + p) * L + l;
+        if (out.exact.status[idx] != static_cast<std::int8_t>(EvalStatus::kOptimal)) continue;
+        Item it{p, l, stance, trot, RowMask{}, {}, {}};
+        wb.build(kin, req.task, sup, stance, trot, specs[l], it.mask, prob);
+        const lp::LpResult& r = solver.solve(prob.view());
+        ++solves;
+        if (r.status != lp::LpStatus::kOptimal) continue;
+        it.x = r.x;
+        it.y = r.y;
+        items.push_back(std::move(it));
+      }
+    }
+    Eigen::VectorXd dq(nv), qp(model_.nq), qm(model_.nq);
+    std::vector<double> Lp(items.size()), Lm(items.size());
+    for (int k = 0; k < n_theta; ++k) {
+      for (int a = 0; a < nv; ++a) dq[a] = Y(i, a * n_theta + k);
+      const double scale = std::max(1.0, dq.norm());
+      const double hk = h / scale;
+      pinocchio::integrate(model_, q, hk * dq, qp);
+      pinocchio::integrate(model_, q, -hk * dq, qm);
+      wb.prepare(qp, sup.robot_point, any_trot, kin);
+      for (size_t j = 0; j < items.size(); ++j) {
+        auto& it = items[j];
+        wb.build(kin, req.task, sup, it.stance, it.trot, specs[it.l], it.mask, prob);
+        Lp[j] = lagrangian(prob, it.x, it.y);
+      }
+      wb.prepare(qm, sup.robot_point, any_trot, kin);
+      for (size_t j = 0; j < items.size(); ++j) {
+        auto& it = items[j];
+        wb.build(kin, req.task, sup, it.stance, it.trot, specs[it.l], it.mask, prob);
+        Lm[j] = lagrangian(prob, it.x, it.y);
+      }
+      for (size_t j = 0; j < items.size(); ++j) {
+        const auto& it = items[j];
+        const size_t g = ((static_cast<size_t>(i) * P + it.p) * L + it.l) * n_theta + k;
+        out.grad[g] = -(Lp[j] - Lm[j]) / (2.0 * hk);
+      }
+    }
+  });
+  out.exact.lp_solves += solves;
+  return out;
+}
+
+std::vector<double> Evaluator::support_jacobians(
+    const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>& q,
+    const std::vector<int>& robot_point, int threads) const {
+  const int N = static_cast<int>(q.rows()), nv = model_.nv;
+  if (q.cols() != model_.nq || static_cast<int>(robot_point.size()) != N)
+    throw std::invalid_argument("support_jacobians: q (N, nq) and robot_point (N,)");
+  std::vector<double> out(static_cast<size_t>(N) * 3 * nv);
+  parallel_for(N, threads, [&] { return std::make_unique<WholeBodyLp>(model_, limits_); },
+               [&](int i, WholeBodyLp& wb) {
+    Kinematics kin;
+    wb.prepare(q.row(i).transpose(), robot_point[i], false, kin);
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < nv; ++c) out[(static_cast<size_t>(i) * 3 + r) * nv + c] = kin.J_support(r, c);
+  });
+  return out;
 }
 
 }  // namespace ctcs::capability

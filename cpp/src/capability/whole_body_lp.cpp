@@ -146,11 +146,33 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
   for (int i = 0; i < 4; ++i)
     if (stance & (1u << i)) { foot_col[i] = n; n += kFootCols; }
   const int sup_col = support.present ? n : -1;
-  if (support.present) n += sliding ? 1 : 5;
+  if (support.present) n += sliding ? 1 : 4;
   const int acc_col = trot ? n : -1;
   if (trot) n += 12;
+  // Reach LPs: the base angular velocity (base frame) is ω = W s, s = s⁺ − s⁻, with W a basis
+  // of the rates the support admits: sticking, ω ∥ Rᵀ r (the plate is rigid on the base, so
+  // only a rotation about the line through the contact keeps it still); sliding, ω ⊥ J_c,angᵀ n
+  // (no normal velocity); no support, all of R³. Writing the admissible set as a basis
+  // instead of as equality rows keeps ω = 0 a simple vertex.
+  Eigen::Matrix<double, 3, Eigen::Dynamic> W(3, 0);
+  if (reach) {
+    const Eigen::Matrix3d Jc_w = kin.J_support.middleCols<3>(3);
+    if (!support.present) {
+      W = Eigen::Matrix3d::Identity();
+    } else if (!sliding) {
+      W = (kin.R_base.transpose() * kin.r_support).normalized();
+    } else {
+      const Eigen::Vector3d a = (Jc_w.transpose() * support.normal).normalized();
+      Eigen::Vector3d e1, e2;
+      orthonormal_pair(a, e1, e2);
+      W.resize(3, 2);
+      W.col(0) = e1;
+      W.col(1) = e2;
+    }
+  }
+  const int n_om = static_cast<int>(W.cols());
   const int om_col = reach ? n : -1;
-  if (reach) n += 6;
+  if (reach) n += 2 * n_om;
   const int arm_col = reach ? n : -1;
   if (reach) n += 14;
   const int t_col = n++;
@@ -185,13 +207,18 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
       c[sup_col] = limits_.epsilon_per_N;
       hi[sup_col] = limits_.support_force_max_N;
     } else {
-      G.col(sup_col + 0) = Jc.transpose() * support.normal;
-      G.col(sup_col + 1) = Jc.transpose() * t1;
-      G.col(sup_col + 2) = -Jc.transpose() * t1;
-      G.col(sup_col + 3) = Jc.transpose() * t2;
-      G.col(sup_col + 4) = -Jc.transpose() * t2;
-      c.segment(sup_col, 5).setConstant(limits_.epsilon_per_N);
-      hi[sup_col] = limits_.support_force_max_N;
+      // Edge (generator) form of the inner pyramid: λ_c = Σ β_k (n ± μ' t_k), β ≥ 0. The
+      // unloaded support is then a simple vertex (four bounds in four columns), not the
+      // degenerate apex of a facet form. Cost ε(β1 + β2 + 2β3 + 2β4) = ε(f_n + β3 + β4): ε per
+      // N of normal force plus a tie-break that makes the representation of an interior
+      // force unique (the four edges of a square pyramid are linearly dependent).
+      const double mu_s = support.mu_static / std::sqrt(2.0);
+      G.col(sup_col + 0) = Jc.transpose() * (support.normal + mu_s * t1);
+      G.col(sup_col + 1) = Jc.transpose() * (support.normal - mu_s * t1);
+      G.col(sup_col + 2) = Jc.transpose() * (support.normal + mu_s * t2);
+      G.col(sup_col + 3) = Jc.transpose() * (support.normal - mu_s * t2);
+      c.segment(sup_col, 2).setConstant(limits_.epsilon_per_N);
+      c.segment(sup_col + 2, 2).setConstant(2.0 * limits_.epsilon_per_N);
     }
   }
   if (trot) {
@@ -223,19 +250,18 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
       qdt[leg_v_[i][a] - 6] = rt[a];
     }
     if (reach) {
-      const Eigen::Matrix3d Rw = -leg_inv[i] * kin.J_foot[i].middleCols<3>(3);
+      const Eigen::Matrix<double, 3, Eigen::Dynamic> Rw =
+          -leg_inv[i] * kin.J_foot[i].middleCols<3>(3) * W;
       for (int a = 0; a < 3; ++a)
-        for (int k = 0; k < 3; ++k) {
+        for (int k = 0; k < n_om; ++k) {
           Q(leg_v_[i][a] - 6, om_col + k) = Rw(a, k);
-          Q(leg_v_[i][a] - 6, om_col + 3 + k) = -Rw(a, k);
+          Q(leg_v_[i][a] - 6, om_col + n_om + k) = -Rw(a, k);
         }
     }
   }
   if (reach) {
-    for (int k = 0; k < 3; ++k) {
-      hi[om_col + k] = hi[om_col + 3 + k] = kOmegaBound_radps;
-    }
-    c.segment(om_col, 6).setConstant(limits_.epsilon_velocity);
+    for (int k = 0; k < 2 * n_om; ++k) hi[om_col + k] = kOmegaBound_radps;
+    c.segment(om_col, 2 * n_om).setConstant(limits_.epsilon_velocity);
     for (int a = 0; a < 7; ++a) {
       Q(arm_v_[a] - 6, arm_col + a) = 1.0;
       Q(arm_v_[a] - 6, arm_col + 7 + a) = -1.0;
@@ -255,6 +281,15 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
     d_reach = spec.sign * task.R_T.row(spec.axis).transpose();
   } else if (spec.kind == LpKind::kMobility) {
     Q.col(t_col) = qdt;
+  }
+  // Generic tie-break of the secondary cost: ε‖·‖₁ alone leaves whole faces of optima
+  // (redistributing normal force among four feet, or same-sign tangential forces, keeps the
+  // norm), so each column's ε is scaled by a fixed factor 1 + ζ_k, ζ_k = frac(k φ) ∈ [0, 1)
+  // (golden-ratio sequence, deterministic). The optimum t is unchanged; the optimal vertex
+  // becomes unique, with reduced costs of order ε·Δζ.
+  for (int k = 0; k < t_col; ++k) {
+    const double zeta = std::fmod(0.6180339887498949 * (k + 1), 1.0);
+    c[k] *= 1.0 + zeta;
   }
   c[t_col] = spec.kind == LpKind::kFeasibility ? 0.0 : -1.0;
   hi[t_col] = t_max(task, spec);
@@ -280,12 +315,11 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
     }
   }
   int m = 6;
-  const int n_sup_vel = reach && support.present ? (sliding ? 1 : 2) : 0;
-  m += n_sup_vel + (reach ? 3 : 0);
+  m += reach ? 3 : 0;
   int n_fric = 0;
   for (int i = 0; i < 4; ++i)
     if (foot_col[i] >= 0) n_fric += 2;
-  if (support.present && !sliding) n_fric += 2;
+  if (support.present && !sliding) n_fric += 1;
   m += n_fric;
   for (int k = 0; k < na; ++k) m += env_rows[k] + (mask.position_rows[k] ? 1 : 0);
 
@@ -297,39 +331,31 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
   out.row_hi.resize(m);
   int r = 0;
   // Base rows of the dynamics: G_b x = g_b − (J_eᵀ w_d)_b.
+  // A tiny generic perturbation of their right-hand side (Charnes' anti-degeneracy device):
+  // axis-aligned tasks need exactly zero net force along some axes, which the optimum meets
+  // with every such force component at its bound — a structurally degenerate vertex.
   for (int b = 0; b < 6; ++b, ++r) {
     out.A.row(r) = G.row(b);
-    out.row_lo[r] = out.row_hi[r] = kin.g[b] - tau_task[b];
+    const double delta = limits_.rhs_perturbation_N * (1.0 + std::fmod(0.7548776662466927 * (b + 1), 1.0));
+    out.row_lo[r] = out.row_hi[r] = kin.g[b] - tau_task[b] + delta;
   }
   if (reach) {
-    // Support velocity: sticking, the contact point still (two rows orthogonal to r, the
-    // third is implied as the plate is rigid on the base); sliding, no normal velocity.
-    const Eigen::Matrix3d Jc_w = kin.J_support.middleCols<3>(3);
-    const Eigen::Vector3d vc0 = kin.J_support.leftCols<3>() * v_lin;
-    auto omega_row = [&](const Eigen::Vector3d& dir, double rhs) {
-      const Eigen::RowVector3d a = dir.transpose() * Jc_w;
-      out.A.block(r, om_col, 1, 3) = a;
-      out.A.block(r, om_col + 3, 1, 3) = -a;
-      out.row_lo[r] = out.row_hi[r] = rhs;
-      ++r;
-    };
+    // The support velocity is built into ω = W s; its constant part must vanish: sticking
+    // needs a still contact (v_b^d = 0), sliding no normal velocity (v_b^d tangent).
     if (support.present) {
-      if (sliding) {
-        omega_row(support.normal, -support.normal.dot(vc0));
-      } else {
-        Eigen::Vector3d e1, e2;
-        orthonormal_pair(kin.r_support, e1, e2);
-        omega_row(e1, -e1.dot(vc0));
-        omega_row(e2, -e2.dot(vc0));
-      }
+      const Eigen::Vector3d vc0 = kin.J_support.leftCols<3>() * v_lin;
+      const double residual = sliding ? std::abs(support.normal.dot(vc0)) : vc0.norm();
+      if (residual > 1e-9 * (1.0 + task.base_velocity.norm()))
+        return AssemblyStatus::kInfeasibleAtAssembly;
     }
     // End effector: J_e,lin (v_lin, ω, q̇_arm) = v_task + (t/τ) d.
     const Eigen::Vector3d v_task = task.walking ? task.base_velocity : Eigen::Vector3d::Zero();
     const Eigen::Vector3d rhs = v_task - kin.J_ee.topLeftCorner<3, 3>() * v_lin;
     for (int a = 0; a < 3; ++a, ++r) {
-      for (int k = 0; k < 3; ++k) {
-        out.A(r, om_col + k) = kin.J_ee(a, 3 + k);
-        out.A(r, om_col + 3 + k) = -kin.J_ee(a, 3 + k);
+      const Eigen::RowVectorXd je_w = kin.J_ee.block<1, 3>(a, 3) * W;
+      for (int k = 0; k < n_om; ++k) {
+        out.A(r, om_col + k) = je_w[k];
+        out.A(r, om_col + n_om + k) = -je_w[k];
       }
       for (int j = 0; j < 7; ++j) {
         out.A(r, arm_col + j) = kin.J_ee(a, arm_v_[j]);
@@ -351,15 +377,11 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
       out.row_hi[r] = 0.0;
     }
   }
-  if (support.present && !sliding) {
-    const double mu_s = support.mu_static / std::sqrt(2.0);
-    for (int tdir = 0; tdir < 2; ++tdir, ++r) {
-      out.A(r, sup_col + 1 + 2 * tdir) = 1.0;
-      out.A(r, sup_col + 2 + 2 * tdir) = 1.0;
-      out.A(r, sup_col) = -mu_s;
-      out.row_lo[r] = -kInf;
-      out.row_hi[r] = 0.0;
-    }
+  if (support.present && !sliding) {  // normal force bound: Σβ ≤ f_max
+    out.A.block(r, sup_col, 1, 4).setOnes();
+    out.row_lo[r] = -kInf;
+    out.row_hi[r] = limits_.support_force_max_N;
+    ++r;
   }
   // Torque–speed envelope |u_k| + (u_max/q̇_max)|q̇_k| ≤ u_max and position horizon.
   for (int k = 0; k < na; ++k) {

@@ -32,6 +32,7 @@ class EvalStatus(enum.IntEnum):
     ITERATION_LIMIT = 3
     CAPPED = 4                   #: optimal at t_max: an unbounded direction reported at its cap
     INFEASIBLE_AT_ASSEMBLY = 5   #: a required joint rate alone breaks a joint limit
+    INVALID_DATA = 6             #: the assembled LP had non-finite data (a singular leg)
 
 
 class LpKind(enum.IntEnum):
@@ -61,6 +62,7 @@ def lp_limits_from_config(config: Config, scene: Scene) -> _core.capability.LpLi
     lim.ground_mu = scene.ground_mu
     for key in ("foot_force_min_N", "foot_force_max_N", "support_force_max_N",
                 "base_lin_accel_max_mps2", "base_ang_accel_max_radps2", "epsilon_per_N",
+                "rhs_perturbation_N",
                 "t_max_wrench_N", "t_max_reach_m", "t_max_mobility_mps"):
         setattr(lim, key, float(getattr(c, key)))
     lim.epsilon_velocity = float(c.epsilon_per_N)
@@ -68,8 +70,14 @@ def lp_limits_from_config(config: Config, scene: Scene) -> _core.capability.LpLi
     return lim
 
 
-def phase_masks(task: TaskSpec) -> list[int]:
-    return [sum(_FOOT_BITS[f] for f in phase) for phase in task.phases]
+def phase_masks(task: TaskSpec, phases=None) -> list[int]:
+    """Stance bit masks (bit i = FL, FR, RL, RR) of the task's phases (or of ``phases``)."""
+    ph = task.phases if phases is None else phases
+    for phase in ph:
+        unknown = [f for f in phase if f not in _FOOT_BITS]
+        if unknown or not phase:
+            raise ValueError(f"phase {phase!r}: feet must be among {tuple(_FOOT_BITS)}")
+    return [sum(_FOOT_BITS[f] for f in phase) for phase in ph]
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,8 +154,10 @@ class ExactEvaluator:
         return rp, normal, mu_s, mu_k, present
 
     def evaluate(self, task: TaskSpec, q: np.ndarray, surface_index: np.ndarray, *,
-                 ground_only: bool = False, screen_only: bool = False) -> ExactEvaluation:
-        """q: (N, nq) configurations; surface_index: (N,) index into scene.surfaces."""
+                 ground_only: bool = False, screen_only: bool = False,
+                 phases: tuple[tuple[str, ...], ...] | None = None) -> ExactEvaluation:
+        """q: (N, nq) configurations; surface_index: (N,) index into scene.surfaces;
+        phases: stance phases to evaluate (default: the task's)."""
         q = np.ascontiguousarray(q, dtype=float)
         if q.ndim != 2 or q.shape[1] != self.robot.nq:
             raise ValueError(f"q must have shape (N, {self.robot.nq}), got {q.shape}")
@@ -158,9 +168,10 @@ class ExactEvaluator:
         rp, normal, mu_s, mu_k, present = self._support_arrays(surface_index, ground_only)
         out = self._core.evaluate(q, rp, normal, mu_s, mu_k, present, task.walking,
                                   task.ee_wrench, task.base_velocity_mps, task.R_T,
-                                  task.ell_w_m, task.tau_s, phase_masks(task),
+                                  task.ell_w_m, task.tau_s, phase_masks(task, phases),
                                   screen_only=screen_only, threads=self.threads)
-        return ExactEvaluation(specs=self.specs(task.walking), phases=task.phases,
+        return ExactEvaluation(specs=self.specs(task.walking),
+                               phases=task.phases if phases is None else tuple(phases),
                                status=out["status"], value=out["value"], margin=out["margin"],
                                iterations=out["iterations"], lp_solves=int(out["lp_solves"]),
                                seconds=float(out["seconds"]), walking=task.walking)
@@ -168,6 +179,10 @@ class ExactEvaluator:
     def solve_one(self, task: TaskSpec, q: np.ndarray, surface_index: int, phase: int,
                   spec: LpSpec, *, ground_only: bool = False) -> dict:
         """One LP with its data, primal–dual pair and d(reserve)/dq (nv,)."""
+        q = self.robot.check_q(q)
+        n_phases = len(task.phases)
+        if isinstance(phase, bool) or not isinstance(phase, (int, np.integer)) or not 0 <= phase < n_phases:
+            raise ValueError(f"phase must be an integer in [0, {n_phases}), got {phase!r}")
         rp, normal, mu_s, mu_k, present = self._support_arrays(np.array([surface_index]), ground_only)
         return self._core.solve_one(np.asarray(q, dtype=float), int(rp[0]), normal[0], float(mu_s[0]),
                                     float(mu_k[0]), bool(present[0]), task.walking, task.ee_wrench,

@@ -24,6 +24,7 @@ enum class EvalStatus : std::int8_t {
   kIterationLimit = 3,
   kCapped = 4,                ///< optimal at t = t_max (an unbounded direction, reported at its cap)
   kInfeasibleAtAssembly = 5,  ///< a required joint rate alone breaks a joint limit
+  kInvalidData = 6,           ///< the assembled LP has non-finite data (e.g. a singular leg)
 };
 
 /// One candidate's support (or ground-only when present = false).
@@ -55,7 +56,9 @@ struct LpPair {
   EvalStatus status = EvalStatus::kNotEvaluated;
   double value = 0.0;
   double margin = 0.0;
+  double primal_margin = 0.0, dual_margin = 0.0;
   Eigen::VectorXd x, y, z;
+  lp::Basis basis;
   lp::LpProblem problem;
 };
 
@@ -78,6 +81,26 @@ class Evaluator {
   Eigen::VectorXd dreserve_dq(const Eigen::VectorXd& q, const SupportData& support,
                               const TaskData& task, unsigned stance, const LpSpec& spec,
                               const LpPair& pair, double h = 1e-6) const;
+
+  /// Gradients of every directional reserve with respect to the realization coordinates θ:
+  /// dt*/dθ_k = −(d/ds) L(q ⊕ s Y_k) at the optimal pair held fixed (central differences of the
+  /// assembled data, row set frozen at q). Y: (N, nv·nθ) row-major per candidate (nv, nθ).
+  /// Returns (N, P, L, nθ); entries of non-optimal LPs (incl. capped: t at its cap does not
+  /// move to first order) are 0. The exact values/statuses are recomputed and returned too.
+  struct GradientResult {
+    BatchResult exact;
+    std::vector<double> grad;  ///< (N, P, L, nθ)
+    int n_theta = 0;
+  };
+  GradientResult gradients(const BatchRequest& request,
+                           const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                               Eigen::RowMajor>& Y,
+                           int n_theta, double h = 1e-6) const;
+
+  /// Support-point Jacobians J_c(q) (N, 3, nv), LOCAL_WORLD_ALIGNED.
+  std::vector<double> support_jacobians(
+      const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>& q,
+      const std::vector<int>& robot_point, int threads) const;
 
   const pinocchio::Model& model() const { return model_; }
   const LpLimits& limits() const { return limits_; }

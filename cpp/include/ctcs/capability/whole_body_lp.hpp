@@ -12,10 +12,11 @@
 //
 // Columns, in order (each group present only where it applies):
 //   per stance foot  [px, mx, py, my, fz]            λ = (px − mx, py − my, fz) [N]
-//   support sticking [fn, p1, m1, p2, m2]            λ_c = fn n + (p1 − m1) t1 + (p2 − m2) t2
+//   support sticking [β1, β2, β3, β4]                λ_c = Σ β_k (n ± μ_s' t_{1,2}), β ≥ 0
 //   support sliding  [fn]                            λ_c = fn (n − μ_k t̂)
 //   trot phases      [a⁺ (6), a⁻ (6)]                a_b = a⁺ − a⁻ (base frame, m/s², rad/s²)
-//   kReach           [ω⁺ (3), ω⁻ (3), q̇a⁺ (7), q̇a⁻ (7)]  base angular rate, arm joint rates
+//   kReach           [s⁺ (k), s⁻ (k), q̇a⁺ (7), q̇a⁻ (7)]  base angular rate ω = W s in the
+//                    k-dim set the support admits (k = 1 sticking, 2 sliding, 3 none), arm rates
 //   t                (last column)
 // The ± splits carry a tiny cost ε, which makes the optimum generically unique (ε·‖·‖₁).
 #pragma once
@@ -44,6 +45,7 @@ struct LpLimits {
   double epsilon_per_N = 1e-6;         ///< ε on contact forces [1/N]
   double epsilon_velocity = 1e-6;      ///< ε on base/arm rates [1/(rad/s)]
   double epsilon_accel = 1e-6;         ///< ε on base accelerations [1/(m/s²)]
+  double rhs_perturbation_N = 1e-6;    ///< base-row rhs perturbation [N, N·m] (anti-degeneracy)
   double t_max_wrench_N = 1000.0;
   double t_max_reach_m = 1.0;
   double t_max_mobility_mps = 1.0;

@@ -1,0 +1,127 @@
+"""MPC solve time over repeated solves from perturbed states (a benchmark, not a test).
+
+    python benchmarks/mpc_timing.py [--json] [--solves N] [--scenario NAME ...] [--set KEY=VALUE ...]
+
+Each scenario replays the receding horizon without a simulator: at every replan (every
+``loop.replan_period_s``) the observation is the previous plan's prediction at that time
+perturbed by Gaussian noise (base position σ = 3 mm, joints σ = 0.01 rad, velocities
+σ = 0.03), then the MPC solves with no deadline. Solve 0 of each scenario is cold, the rest
+are warm. Printed per scenario: wall-clock solve time p50 / p99 / max [ms] (warm solves),
+the cold solve, iterations (median / max) and the status counts. ``--set`` overrides
+MpcSettings fields (tuning), e.g. ``--set ipopt_tol=1e-3``. The closed-loop version in the
+MuJoCo twin comes with ``ctcs sim``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from collections import Counter
+
+import numpy as np
+
+SCENARIOS = ("stand", "stand_push_wall", "trot", "trot_slide_wall")
+
+
+def _reference(name: str, robot, q_stand, q_balanced):
+    from ctcs.control import make_reference
+
+    wall = dict(support_frame="plate_face", support_normal=[0.0, -1.0, 0.0], mu_static=0.9, mu_kinetic=0.5)
+    if name == "stand":
+        return q_stand, make_reference(q_stand, robot=robot)
+    if name == "stand_push_wall":  # the EE is pushed toward the wall (+y): the plate helps
+        return q_stand, make_reference(q_stand, ee_wrench=[0.0, 30.0, -10.0, 0.0, 0.0, 0.0],
+                                       support="sticking", robot=robot, **wall)
+    if name == "trot":
+        return q_balanced, make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0.0, 0.0],
+                                          robot=robot)
+    if name == "trot_slide_wall":
+        return q_balanced, make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0.0, 0.0],
+                                          ee_wrench=[0.0, 20.0, 0.0, 0.0, 0.0, 0.0], support="sliding",
+                                          robot=robot, **wall)
+    raise SystemExit(f"unknown scenario {name!r} (known: {', '.join(SCENARIOS)})")
+
+
+def run(name: str, solves: int, overrides: dict[str, float], seed: int = 0) -> dict:
+    from ctcs import _core
+    from ctcs.control import balanced_stand, default_controller_config
+    from ctcs.model import load_robot
+
+    robot = load_robot()
+    cfg = default_controller_config()
+    settings = cfg.mpc_settings(robot)
+    for k, v in overrides.items():
+        if not hasattr(settings, k):
+            raise SystemExit(f"--set: MpcSettings has no field {k!r}")
+        setattr(settings, k, type(getattr(settings, k))(v))
+    q0, ref = _reference(name, robot, robot.nominal_stand, balanced_stand(robot))
+    mpc = _core.mpc.Mpc(str(robot.urdf_path), settings)
+    mpc.set_reference(ref)
+    rng = np.random.default_rng(seed)
+    period = cfg.loop.replan_period_s
+    q, v = q0.copy(), np.zeros(robot.nv)
+    v[0:3] = ref.base_velocity_mps
+    times, cpu, iters, status = [], [], [], []
+    for i in range(solves):
+        t = i * period
+        qn = q.copy()
+        qn[0:3] += rng.normal(0.0, 0.003, 3)
+        qn[7:] += rng.normal(0.0, 0.01, robot.nv - 6)
+        vn = v + rng.normal(0.0, 0.03, robot.nv)
+        mpc.set_observation(t, qn, vn)
+        c0 = time.thread_time()
+        plan = mpc.solve()
+        cpu.append(time.thread_time() - c0)
+        times.append(plan.solve_time_s)
+        iters.append(plan.iterations)
+        status.append(plan.status)
+        accepted = mpc.plan
+        k = min(int(round(period / accepted.dt_s)), accepted.knots - 1)
+        q, v = accepted.q[k].copy(), accepted.v[k].copy()
+    warm = np.array(times[1:]) * 1e3
+    warm_cpu = np.array(cpu[1:]) * 1e3
+    return {
+        "scenario": name,
+        "solves": solves,
+        "nlp_variables_rows": list(mpc.nlp_size),
+        "cold_ms": times[0] * 1e3,
+        "p50_ms": float(np.percentile(warm, 50)),
+        "p99_ms": float(np.percentile(warm, 99)),
+        "max_ms": float(warm.max()),
+        "cpu_p50_ms": float(np.percentile(warm_cpu, 50)),
+        "cpu_p99_ms": float(np.percentile(warm_cpu, 99)),
+        "iterations_median": float(np.median(iters[1:])),
+        "iterations_max": int(max(iters[1:])),
+        "iterations_cold": int(iters[0]),
+        "status": dict(Counter(status)),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", action="store_true", help="print one JSON document")
+    ap.add_argument("--solves", type=int, default=100, help="solves per scenario (default 100)")
+    ap.add_argument("--scenario", nargs="*", default=list(SCENARIOS), choices=SCENARIOS)
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="MpcSettings overrides")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    overrides = dict(kv.split("=", 1) for kv in args.set)
+    t0 = time.perf_counter()
+    rows = [run(s, args.solves, overrides, args.seed) for s in args.scenario]
+    all_warm = {"p99_ms_worst_scenario": max(r["p99_ms"] for r in rows)}
+    doc = {"benchmark": "mpc_timing", "cpu_count": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
+           "overrides": overrides, "scenarios": rows, **all_warm, "wall_s": time.perf_counter() - t0}
+    if args.json:
+        print(json.dumps(doc, indent=2))
+        return
+    print(f"load average {doc['load_average_1min']:.2f} on {doc['cpu_count']} cores; overrides {overrides}")
+    for r in rows:
+        print(f"{r['scenario']:>16}: p50 {r['p50_ms']:6.1f}  p99 {r['p99_ms']:6.1f}  max {r['max_ms']:6.1f} ms"
+              f"  (cpu p50 {r['cpu_p50_ms']:.1f} p99 {r['cpu_p99_ms']:.1f}; cold {r['cold_ms']:.1f} ms, {r['iterations_cold']} it)  it. median "
+              f"{r['iterations_median']:.0f} max {r['iterations_max']}  {r['status']}")
+
+
+if __name__ == "__main__":
+    main()

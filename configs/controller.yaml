@@ -1,0 +1,81 @@
+# Controller settings (SPEC §7): the 10 Hz MPC, the 500 Hz tracking layer and the trot.
+# Loaded by python/ctcs/control/config.py into frozen dataclasses and handed to C++ as
+# settings structs. Units are in the key names; cost weights w_* multiply ½‖r‖² with r in
+# the unit after "per_" (e.g. w_ee_position_per_m2: r in m). Formulation: docs/controller.md.
+#
+# Values that exist elsewhere are NOT repeated here: foot frames, end-effector frame and the
+# foot radius come from configs/robot/assembly.yaml; the ground friction μ from the scene
+# (ground.mu); foot/support force bounds from configs/ctcs.yaml (lp.foot_force_min_N,
+# lp.foot_force_max_N, lp.support_force_max_N).
+schema: ctcs.controller/1
+
+loop:
+  replan_period_s: 0.1          # MPC rate 10 Hz
+  control_period_s: 0.002       # tracking layer 500 Hz
+  solve_deadline_s: 0.08        # real-time mode: wall-clock budget of one solve
+  lockstep_deadline: none       # lockstep mode: no wall-clock deadline (deterministic)
+
+gait:
+  trot_period_s: 0.5            # full trot cycle: FL+RR stance 0.25 s, then FR+RL 0.25 s
+  swing_height_m: 0.06          # apex of a swing above the lift-off point
+  step_length_max_m: 0.12       # clamp of the horizontal lift-off → touchdown step
+
+mpc:
+  horizon_knots: 10             # N intervals, N + 1 knots
+  dt_s: 0.05                    # knot spacing: horizon 0.5 s = one trot cycle
+  weights:
+    w_base_position_per_m2: 2000.0
+    w_base_orientation_per_rad2: 500.0
+    w_leg_joint_per_rad2: 5.0
+    w_arm_joint_per_rad2: 5.0
+    terminal_weight_factor: 5.0           # multiplies the configuration weights at knot N
+    w_com_velocity_per_mps2: 200.0        # COM velocity − v_b^d
+    w_base_angular_velocity_per_radps2: 5.0
+    w_joint_velocity_per_radps2: 0.1
+    w_ee_position_per_m2: 5000.0
+    w_ee_force_per_N2: 10.0               # EE wrench variables − w_e^d (force part)
+    w_ee_moment_per_Nm2: 100.0            # (moment part)
+    w_foot_force_per_N2: 0.001            # force regularisation
+    w_support_force_per_N2: 0.001
+  ee_wrench_max: 1000.0                   # box on each EE wrench component [N, N·m]
+  torque_limit_fraction: 1.0              # |u| ≤ fraction · URDF effort limit
+  ipopt:
+    tol: 1.0e-4
+    constr_viol_tol_N: 1.0e-4             # rows in N, m, rad and torque/limit (docs/controller.md)
+    acceptable_tol: 1.0e-2
+    acceptable_constr_viol_tol_N: 1.0e-3  # an "acceptable" plan still meets every row to 1e-3
+    acceptable_iter: 1                    # stop at the first acceptable iterate (real-time budget)
+    max_iter: 60
+    mu_init_cold: 0.1
+    mu_init_warm: 1.0e-4
+    warm_start_push: 1.0e-5               # warm_start_{bound,slack_bound,mult_bound}_{push,frac}
+    warm_start_duals: true
+    mumps_pivot_order: 0                  # 0 = AMD (cheapest analysis; Ipopt's default 7 = auto)
+    mumps_scaling: false                  # MUMPS scaling and permuting scaling off (docs/performance.md)
+    print_level: 0
+
+tracker:
+  # PD gains sent to the motors with tau_ff (τ = tau_ff + kp (q_des − q) + kd (qd_des − q̇)).
+  leg_kp_Nm_per_rad: 30.0
+  leg_kd_Nms_per_rad: 1.0
+  swing_kp_Nm_per_rad: 30.0
+  swing_kd_Nms_per_rad: 1.0
+  arm_kp_Nm_per_rad: 30.0
+  arm_kd_Nms_per_rad: 1.0
+  # Feedback inside the QP (desired accelerations).
+  base_kp_per_s2: 100.0
+  base_kd_per_s: 20.0
+  joint_kp_per_s2: 100.0
+  joint_kd_per_s: 20.0
+  swing_kp_per_s2: 400.0
+  swing_kd_per_s: 40.0
+  contact_kd_per_s: 20.0        # stance contacts: J a + J̇ v = −kd J v
+  # QP weights (½ w ‖r‖²).
+  w_base_acceleration: 10.0
+  w_joint_acceleration: 1.0
+  w_swing_acceleration: 100.0
+  w_force_per_N2: 0.01          # contact forces − planned forces
+  w_torque_per_Nm2: 0.0001
+  torque_limit_fraction: 1.0
+  qp_eps_abs: 1.0e-6
+  qp_max_iter: 200

@@ -1,0 +1,215 @@
+"""The controller loop (SPEC §7): the 10 Hz MPC and the 500 Hz tracking layer on one code path.
+
+:class:`Controller` holds a C++ ``Mpc`` and a C++ ``Tracker``. :meth:`Controller.step` is called
+at the control rate (500 Hz) with the measured state and returns the per-motor command; every
+``replan_period_s`` it replans:
+
+* lockstep mode (tests, simulated clock): the solve runs synchronously inside ``step`` with
+  no wall-clock deadline (``loop.lockstep_deadline: none``), so a run is deterministic;
+* real-time mode (robot): the solve runs on a worker thread with the deadline
+  ``loop.solve_deadline_s``; ``step`` never waits for it and the tracker keeps using the last
+  accepted plan. A solve past its deadline keeps the previous plan and is counted by the MPC;
+  a replan time that finds the worker still busy is counted as ``replans_skipped``.
+
+Both modes call the same methods in the same order (observation → solve → hand the accepted
+plan to the tracker); only who waits differs.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ctcs.control.config import ControllerConfig, default_controller_config
+
+log = logging.getLogger(__name__)
+
+MODES = ("lockstep", "realtime")
+
+
+class ControllerError(ValueError):
+    """Bad controller input (mode, state sizes, NaN); the message says which."""
+
+
+@dataclass(frozen=True)
+class ControllerStats:
+    """Counters of one controller; solve times in seconds."""
+
+    steps: int
+    replans: int                 #: solves started
+    solves: int                  #: solves finished (as counted by the MPC)
+    deadline_misses: int
+    failures: int
+    replans_skipped: int         #: real-time only: replan times that found the worker busy
+    solve_times_s: tuple[float, ...]
+    iterations: tuple[int, ...]
+    last_plan_status: str
+
+
+class Controller:
+    """MPC + tracker. ``reference``: a ``ctcs._core.mpc.Reference`` (see
+    :func:`ctcs.control.make_reference`); ``mode``: "lockstep" or "realtime"."""
+
+    def __init__(self, reference: Any, *, mode: str = "lockstep",
+                 config: ControllerConfig | None = None, robot: Any | None = None,
+                 ground_mu: float | None = None) -> None:
+        from ctcs import _core
+        from ctcs.model import load_robot
+
+        if mode not in MODES:
+            raise ControllerError(f"mode: must be one of {MODES}, got {mode!r}")
+        self.mode = mode
+        self.config = config if config is not None else default_controller_config()
+        self.robot = robot if robot is not None else load_robot()
+        urdf = str(self.robot.urdf_path)
+        self.mpc = _core.mpc.Mpc(urdf, self.config.mpc_settings(self.robot, ground_mu))
+        self.tracker = _core.mpc.Tracker(urdf, self.config.tracker_settings(self.robot, ground_mu))
+        self._lock = threading.Lock()
+        self._pending: Any | None = None   # plan handed over by the worker
+        self._request: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._wake = threading.Condition(self._lock)
+        self._busy = False
+        self._stop = False
+        self._worker: threading.Thread | None = None
+        self._next_replan = -math.inf
+        self._steps = 0
+        self._replans = 0
+        self._skipped = 0
+        self._times: list[float] = []
+        self._iters: list[int] = []
+        self._last_status = "hold"
+        self._worker_error: BaseException | None = None
+        self.set_reference(reference)
+        if mode == "realtime":
+            self._worker = threading.Thread(target=self._work, name="ctcs-mpc", daemon=True)
+            self._worker.start()
+
+    # ------------------------------------------------------------------ public API
+    def set_reference(self, reference: Any) -> None:
+        """New reference for both layers (e.g. after an online reselection)."""
+        with self._lock:
+            if self._busy:
+                raise ControllerError("set_reference: a solve is running; call between replans")
+            self.mpc.set_reference(reference)
+        self.tracker.set_reference(reference)
+        self._next_replan = -math.inf  # replan at the next step
+
+    def step(self, t_s: float, q: np.ndarray, v: np.ndarray):
+        """One control tick at t_s [s] with q (nq,), v (nv,) → ``ctcs._core.mpc.MotorCommand``
+        (19 motors, tree order)."""
+        q = self._check(q, self.robot.nq, "q")
+        v = self._check(v, self.robot.nv, "v")
+        if not math.isfinite(t_s):
+            raise ControllerError("t_s: must be finite")
+        if self._worker_error is not None:
+            raise RuntimeError("MPC worker failed") from self._worker_error
+        self._steps += 1
+        if t_s >= self._next_replan - 1e-9:
+            self._next_replan = (t_s if math.isinf(self._next_replan) else self._next_replan) \
+                + self.config.loop.replan_period_s
+            self._replan(t_s, q, v)
+        if self.mode == "realtime":
+            with self._lock:
+                plan, self._pending = self._pending, None
+            if plan is not None:
+                self.tracker.set_plan(plan)
+        return self.tracker.update(t_s, q, v)
+
+    @property
+    def stats(self) -> ControllerStats:
+        with self._lock:
+            return ControllerStats(
+                steps=self._steps, replans=self._replans, solves=self.mpc.solves,
+                deadline_misses=self.mpc.deadline_misses, failures=self.mpc.failures,
+                replans_skipped=self._skipped, solve_times_s=tuple(self._times),
+                iterations=tuple(self._iters), last_plan_status=self._last_status)
+
+    @property
+    def plan(self):
+        """The MPC's current (last accepted) plan."""
+        with self._lock:
+            return self.mpc.plan
+
+    def wait_idle(self, timeout_s: float = 5.0) -> bool:
+        """Real-time mode: wait until no solve is running (tests, shutdown)."""
+        with self._wake:
+            return self._wake.wait_for(lambda: not self._busy and self._request is None, timeout_s)
+
+    def close(self) -> None:
+        """Stop the worker thread (real-time mode)."""
+        if self._worker is None:
+            return
+        with self._wake:
+            self._stop = True
+            self._wake.notify_all()
+        self._worker.join(timeout=5.0)
+        self._worker = None
+
+    def __enter__(self) -> Controller:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ internals
+    @staticmethod
+    def _check(x: np.ndarray, n: int, name: str) -> np.ndarray:
+        a = np.asarray(x, dtype=float)
+        if a.shape != (n,):
+            raise ControllerError(f"{name}: expected shape ({n},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ControllerError(f"{name}: contains NaN or inf")
+        return a
+
+    def _record(self, plan: Any) -> None:
+        self._times.append(plan.solve_time_s)
+        self._iters.append(plan.iterations)
+        self._last_status = plan.status
+        if not plan.fresh:
+            log.warning("MPC solve at t=%.3f s: %s (%.1f ms, %d iterations); keeping the previous plan",
+                        plan.t0_s, plan.status, 1e3 * plan.solve_time_s, plan.iterations)
+
+    def _replan(self, t_s: float, q: np.ndarray, v: np.ndarray) -> None:
+        self._replans += 1
+        if self.mode == "lockstep":
+            self.mpc.set_observation(t_s, q, v)
+            plan = self.mpc.solve(self.config.loop.lockstep_deadline_s)
+            self._record(plan)
+            self.tracker.set_plan(self.mpc.plan)
+            return
+        with self._wake:
+            if self._busy or self._request is not None:
+                self._skipped += 1
+                return
+            self._request = (t_s, q.copy(), v.copy())
+            self._wake.notify_all()
+
+    def _work(self) -> None:
+        while True:
+            with self._wake:
+                self._wake.wait_for(lambda: self._stop or self._request is not None)
+                if self._stop:
+                    return
+                t_s, q, v = self._request  # type: ignore[misc]
+                self._request = None
+                self._busy = True
+            try:
+                self.mpc.set_observation(t_s, q, v)
+                plan = self.mpc.solve(self.config.loop.solve_deadline_s)
+                accepted = self.mpc.plan
+            except BaseException as e:  # surfaced by the next step()
+                with self._wake:
+                    self._worker_error = e
+                    self._busy = False
+                    self._wake.notify_all()
+                return
+            with self._wake:
+                self._record(plan)
+                self._pending = accepted
+                self._busy = False
+                self._wake.notify_all()

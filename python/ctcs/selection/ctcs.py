@@ -1,0 +1,317 @@
+"""CTCS (SPEC §6): grouping, anchors (R1, R2), first-order prediction, validation (probe,
+cross-anchor), ranking, exact shortlist, exact argmax.
+
+All exact evaluations go through :class:`~ctcs.selection.context.Condition`, which never
+evaluates a candidate twice; predictions use exact values wherever they exist.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.distance import cdist
+
+from ctcs.candidates import CandidateRealizer
+from ctcs.capability.evaluator import EvalStatus, LpKind
+from ctcs.config import CtcsConfig
+from ctcs.selection.context import Condition
+from ctcs.selection.grouping import complete_linkage_groups, dmax_order, features
+
+log = logging.getLogger(__name__)
+
+_KINDS = {LpKind.WRENCH: "wrench", LpKind.REACH: "reach", LpKind.MOBILITY: "mobility"}
+_CAP_INDEX = {"wrench": 0, "reach": 1, "mobility": 2}
+
+
+@dataclass
+class Anchor:
+    index: int                 #: candidate index
+    theta: np.ndarray          #: (19,)
+    status: np.ndarray         #: (P, L)
+    value: np.ndarray          #: (P, L)
+    grad: np.ndarray           #: (P, L, 19): d reserve / dθ
+
+
+@dataclass
+class Group:
+    surface: int
+    members: np.ndarray        #: candidate indices
+    X: np.ndarray              #: features (n, k)
+    diameter: float
+    anchor: Anchor | None = None
+    exact_all: bool = False    #: no anchor: every member evaluated exactly
+    level: int = 0             #: 0 first grouping, 1 after a regroup at Δ/2
+
+
+@dataclass
+class CtcsStats:
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
+        ("groups", "anchors", "anchor_trials", "probes", "probe_failures", "regroups",
+         "cross_anchor_checks", "cross_anchor_reevaluations", "shortlist"), 0))
+    timings_s: dict[str, float] = field(default_factory=lambda: dict.fromkeys(
+        ("grouping", "anchors", "prediction", "validation", "shortlist"), 0.0))
+
+
+class Ctcs:
+    """One run of CTCS (or an ablation) on a :class:`Condition`.
+
+    validate: probe + cross-anchor checks (False: CTCS-NV); group: complete-linkage grouping
+    (False: CTCS-SA, one group — one anchor — per surface)."""
+
+    def __init__(self, cond: Condition, cfg: CtcsConfig, *, validate: bool = True,
+                 group: bool = True) -> None:
+        self.cond = cond
+        self.cfg = cfg
+        self.validate = validate
+        self.group = group
+        self.stats = CtcsStats()
+        specs = cond.specs
+        self.dir_idx = np.array([i for i, s in enumerate(specs) if s.kind != LpKind.FEASIBILITY])
+        self.r_min = np.array([cfg.r_min[_KINDS[s.kind]] if s.kind in _KINDS else 0.0 for s in specs])
+        self.caps = [c for c in ("wrench", "reach", "mobility")
+                     if c != "mobility" or cond.eval_task.walking]
+        self.eps_pr = np.array([cfg.eps_pr[c] for c in self.caps])
+        self.eps_x = np.array([cfg.eps_x[c] for c in self.caps])
+        self.cap_cols = [_CAP_INDEX[c] for c in self.caps]
+        self._realizer: CandidateRealizer | None = None
+        n = len(cond.candidates)
+        self.pred_value = np.zeros((n, cond.P, cond.L))
+        self.pred_status = np.full((n, cond.P, cond.L), EvalStatus.NOT_EVALUATED, dtype=np.int8)
+        self.owner = np.full(n, -1)  #: group id that predicts each candidate
+        self.probe_errors: list[np.ndarray] = []  #: |ξ̂ − ξ| of every probe
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def realizer(self) -> CandidateRealizer:
+        if self._realizer is None:
+            c = self.cond
+            self._realizer = CandidateRealizer(c.task, c.evaluator.scene,
+                                               surfaces=c.candidates.surface_names,
+                                               robot=c.evaluator.robot, config=c.evaluator.config)
+        return self._realizer
+
+    def _features(self, idx: np.ndarray) -> np.ndarray:
+        c = self.cond
+        rp = [0 if c.evaluator.scene.surfaces[s].robot_point == "plate_face" else 1
+              for s in c.scene_index[idx]]
+        J = c.evaluator._core.support_jacobians(np.ascontiguousarray(c.candidates.q[idx]), rp,
+                                                threads=c.evaluator.threads)
+        return features(c.candidates.theta[idx], J, self.cfg.W_theta, self.cfg.w_J)
+
+    def _passes_r1_r2(self, i: int) -> bool:
+        st = self.cond.store.status[i][:, self.dir_idx]
+        mg = self.cond.store.margin[i][:, self.dir_idx]
+        val = self.cond.store.value[i][:, self.dir_idx]
+        ok_status = np.isin(st, (EvalStatus.OPTIMAL, EvalStatus.CAPPED)).all()
+        return bool(ok_status and (mg >= self.cfg.tau_nd).all()
+                    and (val >= self.r_min[self.dir_idx]).all())
+
+    def _xi_exact(self, idx: np.ndarray) -> np.ndarray:
+        return self.cond.exact_xi(idx)[:, self.cap_cols]
+
+    def _predict(self, anchor: Anchor, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted (status, value) (n, P, L) of candidates idx from an anchor."""
+        dth = self.cond.candidates.theta[idx] - anchor.theta  # (n, 19)
+        val = anchor.value[None] + np.einsum("plk,nk->npl", anchor.grad, dth)
+        val = np.clip(val, 0.0, self.cond.t_max[None, None, :])
+        capped = anchor.status == EvalStatus.CAPPED
+        val = np.where(capped[None], anchor.value[None], val)
+        val[:, :, 0] = 0.0
+        st = np.broadcast_to(anchor.status, val.shape).copy()
+        return st, val
+
+    def _xi_pred(self, anchor: Anchor, idx: np.ndarray) -> np.ndarray:
+        st, val = self._predict(anchor, idx)
+        return self.cond.capabilities_of(st, val)[:, self.cap_cols]
+
+    # ------------------------------------------------------------------ stages
+    def _make_groups(self, surface: int, idx: np.ndarray, X: np.ndarray, diameter: float,
+                     level: int) -> list[Group]:
+        if not self.group or len(idx) == 0:
+            return [Group(surface, idx, X, diameter, level=level)] if len(idx) else []
+        return [Group(surface, idx[g], X[g], diameter, level=level)
+                for g in complete_linkage_groups(X, diameter)]
+
+    def _find_anchors(self, groups: list[Group]) -> None:
+        """Rounds: evaluate the next member (ascending d_max) of every group without an anchor,
+        batched; accept the first that passes R1 and R2."""
+        c = self.cond
+        orders = [dmax_order(g.X)[0] for g in groups]
+        ptr = [0] * len(groups)
+        pending = [k for k in range(len(groups))]
+        while pending:
+            trial = [int(groups[k].members[orders[k][ptr[k]]]) for k in pending]
+            c.exact(np.array(trial))
+            self.stats.counts["anchor_trials"] += len(trial)
+            accepted: list[int] = []
+            still: list[int] = []
+            for k, i in zip(pending, trial):
+                if self._passes_r1_r2(i):
+                    accepted.append(k)
+                else:
+                    ptr[k] += 1
+                    if ptr[k] >= len(groups[k].members):
+                        groups[k].exact_all = True  # every member was tried: all exact
+                    else:
+                        still.append(k)
+            if accepted:
+                idx = np.array([int(groups[k].members[orders[k][ptr[k]]]) for k in accepted])
+                Y = self.realizer.sensitivity(c.candidates.theta[idx],
+                                              c.candidates.surface_index[idx])
+                G = c.gradients(idx, Y)
+                for j, k in enumerate(accepted):
+                    i = int(idx[j])
+                    groups[k].anchor = Anchor(i, c.candidates.theta[i].copy(),
+                                              c.store.status[i].copy(), c.store.value[i].copy(), G[j])
+                    self.stats.counts["anchors"] += 1
+            pending = still
+
+    def _assign(self, gid: int, g: Group) -> None:
+        if g.anchor is None:
+            return
+        st, val = self._predict(g.anchor, g.members)
+        self.pred_status[g.members] = st
+        self.pred_value[g.members] = val
+        self.owner[g.members] = gid
+
+    def _probe(self, groups: list[Group]) -> list[bool]:
+        """Exact evaluation (one batch) of each group's member farthest from its anchor;
+        True where every capability error is within ε_pr (or the group has no anchor)."""
+        far: list[int] = []
+        for g in groups:
+            a = g.anchor
+            if a is None:
+                far.append(-1)
+                continue
+            pos = int(np.flatnonzero(g.members == a.index)[0])
+            d = np.linalg.norm(g.X - g.X[pos], axis=1)
+            f = int(g.members[int(np.argmax(d))])
+            far.append(-1 if f == a.index else f)
+        todo = np.array([f for f in far if f >= 0], dtype=int)
+        self.cond.exact(todo)
+        self.stats.counts["probes"] += len(todo)
+        ok: list[bool] = []
+        for g, f in zip(groups, far):
+            if f < 0:
+                ok.append(True)
+                continue
+            err = np.abs(self._xi_pred(g.anchor, np.array([f]))[0] - self._xi_exact(np.array([f]))[0])
+            self.probe_errors.append(err)
+            good = bool(np.all(np.nan_to_num(err) <= self.eps_pr))
+            if not good:
+                self.stats.counts["probe_failures"] += 1
+            ok.append(good)
+        return ok
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> np.ndarray:
+        """Returns the candidate indices evaluated exactly and certified, best J first."""
+        c, cfg = self.cond, self.cfg
+        d1 = c.d1
+        t0 = time.perf_counter()
+        groups: list[Group] = []
+        feats: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for s in np.unique(c.scene_index[d1]):
+            idx = d1[c.scene_index[d1] == s]
+            X = self._features(idx)
+            feats[int(s)] = (idx, X)
+            groups += self._make_groups(int(s), idx, X, cfg.delta_grp, 0)
+        self.stats.counts["groups"] = len(groups)
+        self.stats.timings_s["grouping"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        self._find_anchors(groups)
+        self.stats.timings_s["anchors"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        final: list[Group] = []
+        if self.validate and self.group:
+            passed = self._probe(groups)
+            subs: list[Group] = []
+            for g, ok in zip(groups, passed):
+                if ok:
+                    final.append(g)
+                    continue
+                self.stats.counts["regroups"] += 1
+                subs += self._make_groups(g.surface, g.members, g.X, 0.5 * cfg.delta_grp, 1)
+            self.stats.counts["groups"] += len(subs)
+            self._find_anchors(subs)
+            for sg, ok in zip(subs, self._probe(subs)):
+                if not ok:
+                    sg.exact_all = True
+                    sg.anchor = None
+                final.append(sg)
+        else:
+            final = groups
+        exact_members = [g.members for g in final if g.exact_all]
+        if exact_members:
+            c.exact(np.concatenate(exact_members))
+        self.stats.timings_s["validation"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        for gid, g in enumerate(final):
+            self._assign(gid, g)
+        self.stats.timings_s["prediction"] = time.perf_counter() - t0
+
+        if self.validate:
+            t0 = time.perf_counter()
+            self._cross_anchor(final, feats)
+            self.stats.timings_s["validation"] += time.perf_counter() - t0
+
+        # Ranking by Ĵ (exact where available), exact shortlist, exact argmax.
+        t0 = time.perf_counter()
+        have = c.store.have[d1]
+        xi_hat = np.zeros((len(d1), 3))
+        predicted = self.owner[d1] >= 0
+        if np.any(predicted):
+            xi_hat[predicted] = c.capabilities_of(self.pred_status[d1[predicted]],
+                                                  self.pred_value[d1[predicted]])
+        if np.any(have):
+            xi_hat[have] = c.exact_xi(d1[have])
+        orphan = ~have & ~predicted
+        if np.any(orphan):  # cannot happen: every D1 member has an anchor or is exact
+            c.exact(d1[orphan])
+            xi_hat[orphan] = c.exact_xi(d1[orphan])
+        J_hat = c.objective_of(xi_hat, d1)
+        self.ranking = d1[np.argsort(-J_hat, kind="stable")]  #: D1 by decreasing Ĵ
+        short = self.ranking[: cfg.n_short]
+        c.exact(short)
+        self.stats.counts["shortlist"] = len(short)
+        exact = d1[c.store.have[d1]]
+        J = c.objective_of(c.exact_xi(exact), exact)
+        self.stats.timings_s["shortlist"] = time.perf_counter() - t0
+        return exact[np.argsort(-J, kind="stable")]
+
+    def _cross_anchor(self, groups: list[Group], feats: dict[int, tuple[np.ndarray, np.ndarray]]) -> None:
+        c, cfg = self.cond, self.cfg
+        anchors = [(gid, g) for gid, g in enumerate(groups) if g.anchor is not None]
+        for s, (idx, X) in feats.items():
+            mine = [(gid, g) for gid, g in anchors if g.surface == s]
+            if len(mine) < 2:
+                continue
+            pos = {int(i): k for k, i in enumerate(idx)}
+            AX = np.array([X[pos[g.anchor.index]] for _, g in mine])
+            todo = idx[~c.store.have[idx] & (self.owner[idx] >= 0)]
+            if len(todo) == 0:
+                continue
+            D = cdist(X[[pos[int(i)] for i in todo]], AX)
+            recheck: list[int] = []
+            for k, i in enumerate(todo):
+                near = np.flatnonzero(D[k] <= cfg.delta_grp)
+                own = self.owner[i]
+                others = [mine[a][1] for a in near if mine[a][0] != own]
+                if not others:
+                    continue
+                self.stats.counts["cross_anchor_checks"] += 1
+                xi_own = c.capabilities_of(self.pred_status[[i]], self.pred_value[[i]])[:, self.cap_cols][0]
+                for g in others:
+                    xi_o = self._xi_pred(g.anchor, np.array([i]))[0]
+                    if np.any(np.nan_to_num(np.abs(xi_o - xi_own)) > self.eps_x):
+                        recheck.append(int(i))
+                        break
+            if recheck:
+                c.exact(np.array(recheck))
+                self.stats.counts["cross_anchor_reevaluations"] += len(recheck)

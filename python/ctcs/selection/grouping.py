@@ -1,0 +1,55 @@
+"""Grouping for CTCS (SPEC §6): the metric d and complete-linkage groups of bounded diameter.
+
+d²(χ_i, χ_j) = ‖θ_i − θ_j‖²_{W_θ} + w_J ‖J_c(q_i) − J_c(q_j)‖²_F, realised as the Euclidean
+distance between feature vectors [√W_θ ⊙ θ, √w_J vec(J_c)].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.cluster.hierarchy import fcluster, linkage
+from scipy.spatial.distance import pdist, squareform
+
+from ctcs.candidates import THETA_SIZE
+
+#: θ blocks and their W_θ key: arm (7), base offsets (2), roll/pitch (2), footholds (8).
+_BLOCKS = (("arm_rad", 7), ("base_m", 2), ("attitude_rad", 2), ("foot_m", 8))
+
+
+def theta_weights(W_theta: dict[str, float]) -> np.ndarray:
+    """The diagonal of W_θ (19,) from the per-block weights [1/unit²]."""
+    w = np.concatenate([np.full(n, float(W_theta[k])) for k, n in _BLOCKS])
+    assert w.shape == (THETA_SIZE,)
+    if np.any(w <= 0):
+        raise ValueError("W_theta: every weight must be > 0")
+    return w
+
+
+def features(theta: np.ndarray, J_c: np.ndarray, W_theta: dict[str, float], w_J: float) -> np.ndarray:
+    """(N, 19 + 3·nv) features whose Euclidean distances are d. theta (N, 19), J_c (N, 3, nv)."""
+    th = np.asarray(theta, dtype=float) * np.sqrt(theta_weights(W_theta))
+    jc = np.sqrt(float(w_J)) * np.asarray(J_c, dtype=float).reshape(len(th), -1)
+    return np.hstack([th, jc])
+
+
+def complete_linkage_groups(X: np.ndarray, max_diameter: float) -> list[np.ndarray]:
+    """Complete-linkage clustering cut so that every group's diameter (largest pairwise d)
+    is ≤ max_diameter. Returns index arrays into X, largest groups first."""
+    n = len(X)
+    if n == 0:
+        return []
+    if n == 1:
+        return [np.array([0])]
+    Z = linkage(pdist(X), method="complete")
+    labels = fcluster(Z, t=max_diameter, criterion="distance")
+    groups = [np.flatnonzero(labels == k) for k in np.unique(labels)]
+    groups.sort(key=len, reverse=True)
+    return groups
+
+
+def dmax_order(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Members ordered by d_max (largest distance to the other members), ascending, and the
+    pairwise distance matrix (n, n)."""
+    D = squareform(pdist(X)) if len(X) > 1 else np.zeros((len(X), len(X)))
+    dmax = D.max(axis=1) if len(X) else np.zeros(0)
+    return np.argsort(dmax, kind="stable"), D
