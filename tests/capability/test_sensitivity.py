@@ -18,7 +18,7 @@ import pytest
 from ctcs.capability import EvalStatus, LpKind, LpSpec
 from ctcs.task import preset
 
-STEPS = (1e-2, 5e-3, 2.5e-3, 1.25e-3)
+STEPS = (2e-4, 1e-4, 5e-5, 2.5e-5)  # the rhs perturbation (1e-6 N) leaves basic variables ~1e-6 from their bounds
 _SEARCH = ("paper/sticking/0/20", "paper/sticking/2/30", "paper/sticking/9/30",
            "paper/walking/0/20")
 
@@ -88,7 +88,7 @@ def test_first_order_error_shrinks_quadratically(anchor, evaluator, wall_candida
         if same_basis:
             break
     else:
-        pytest.fail("the optimal active set changed within s ≤ 1e-2 along 10 random tangents")
+        pytest.fail("the optimal active set changed within s ≤ 2e-4 along 10 random tangents")
     errs = np.array(errs)
     ratios = errs[:-1] / errs[1:]
     assert np.mean(ratios) >= 3.0, (
@@ -102,7 +102,7 @@ def test_dreserve_dq_matches_central_differences(anchor, evaluator, wall_candida
     task, phase, spec, r0 = anchor
     q0, si = wall_candidate.q, wall_candidate.surface_index
     g = r0["dreserve_dq"]
-    h = 1e-5
+    h = 2e-7  # below the basis-stability radius (the rhs perturbation leaves margins ~1e-6)
     e = np.zeros(robot.nv)
     e[k] = h
     tp, rp = _reserve(evaluator, task, pin.integrate(robot.model, q0, e), si, phase, spec)
@@ -126,7 +126,7 @@ def test_dreserve_dq_is_the_derivative_of_the_regularised_value(anchor, evaluato
     cᵀx* = −t* + ε·(force and rate splits). It differs from dt*/dq by ε·d(splits)/dq."""
     task, phase, spec, r0 = anchor
     q0, si = wall_candidate.q, wall_candidate.surface_index
-    h = 1e-5
+    h = 2e-7  # below the basis-stability radius (the rhs perturbation leaves margins ~1e-6)
     e = np.zeros(robot.nv)
     e[k] = h
     _, rp = _reserve(evaluator, task, pin.integrate(robot.model, q0, e), si, phase, spec)
