@@ -22,11 +22,16 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(pinocchio 4 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
+# proxsuite is header-only here (the tracking QP); its CMake package wants cereal,
+# which the wheel does not ship, so only the include directory is looked up.
+find_path(PROXSUITE_INCLUDE_DIR proxsuite/proxqp/dense/dense.hpp
+          HINTS "${CTCS_CMEEL_PREFIX}/include" REQUIRED)
 
 # Every area's sources: cpp/src/<area>/*.cpp.
 file(GLOB_RECURSE CTCS_SOURCES CONFIGURE_DEPENDS cpp/src/*.cpp)
 add_library(ctcs_cpp STATIC ${CTCS_SOURCES})
 target_include_directories(ctcs_cpp PUBLIC cpp/include)
+target_include_directories(ctcs_cpp SYSTEM PUBLIC ${PROXSUITE_INCLUDE_DIR})
 target_link_libraries(ctcs_cpp PUBLIC pinocchio::pinocchio Eigen3::Eigen PkgConfig::IPOPT)
 target_compile_options(ctcs_cpp PRIVATE -O3 -Wall -Wextra)
 find_package(Threads REQUIRED)

@@ -36,19 +36,20 @@ def stack(fams):
     return base, vc, vcol, fams[0].t_col
 
 
-def time_kernel(fams, warm_start: str, threads: int, repeats: int) -> dict:
+def time_kernel(fams, warm_start: str, threads: int, repeats: int, solutions: bool = True) -> dict:
     base, vc, vcol, t_col = stack(fams)
     best_wall = best_cpu = np.inf
     for _ in range(repeats):
         w0, c0 = time.perf_counter(), time.process_time()
         out = lp.solve_batch(*base, variant_c=vc, variant_col=t_col, variant_col_values=vcol,
-                             warm_start=warm_start, threads=threads)
+                             warm_start=warm_start, threads=threads, solutions=solutions)
         best_wall = min(best_wall, time.perf_counter() - w0)
         best_cpu = min(best_cpu, time.process_time() - c0)
     solves = out.status.size
     return {
         "warm_start": warm_start,
         "threads": threads,
+        "solutions": solutions,
         "solves": int(solves),
         "lp_per_s_wall": solves / best_wall,
         "lp_per_s_cpu": solves / best_cpu if threads == 1 else None,
@@ -120,6 +121,7 @@ def main(argv=None) -> int:
     fams = [directional_family(rng, n=args.n, m_eq=args.m_eq, m_in=args.m_in, num_dirs=args.directions)
             for _ in range(args.problems)]
     runs = [time_kernel(fams, ws, 1, args.repeats) for ws in ("base", "previous", "none")]
+    runs.append(time_kernel(fams, "base", 1, args.repeats, solutions=False))
     runs.append(time_kernel(fams, "base", 2, args.repeats))
     highs = time_highs(fams[: args.highs_problems])
     # same optima (HiGHS at its default tolerances)
@@ -128,14 +130,14 @@ def main(argv=None) -> int:
     for r in runs:
         del r["objective"]
     del highs["objective"]
-    one_core = max(r["lp_per_s_cpu"] for r in runs if r["threads"] == 1)
+    one_core = runs[0]["lp_per_s_cpu"]  # warm from the feasibility basis, full solutions returned
     result = {
         "shape": {"n": args.n, "m_eq": args.m_eq, "m_in": args.m_in, "directions": args.directions},
         "problems": args.problems,
         "kernel": runs,
         "kernel_name": lp.Solver(1, 1).kernel_name,
         "highs": highs,
-        "best_one_core_lp_per_s_cpu": one_core,
+        "one_core_lp_per_s_cpu": one_core,
         "ratio_kernel_over_highs_cpu": one_core / highs["lp_per_s_cpu"],
         "max_rel_objective_difference_vs_highs": agree,
     }
@@ -146,7 +148,8 @@ def main(argv=None) -> int:
           f"{args.problems} x (1 feasibility + {args.directions} directional); kernels: {result['kernel_name']}")
     for r in runs:
         cpu = f"{r['lp_per_s_cpu']:9.0f}" if r["lp_per_s_cpu"] else "        -"
-        print(f"  kernel warm={r['warm_start']:8s} threads={r['threads']}: {r['lp_per_s_wall']:9.0f} LP/s wall, "
+        sol = "" if r["solutions"] else " (no x/y/z out)"
+        print(f"  kernel warm={r['warm_start']:8s} threads={r['threads']}{sol}: {r['lp_per_s_wall']:9.0f} LP/s wall, "
               f"{cpu} LP/s cpu, {r['mean_iterations_directional']:.1f} it/directional LP")
     print(f"  HiGHS (warm, in place, {args.highs_problems} problems): {highs['lp_per_s_wall']:9.0f} LP/s wall, "
           f"{highs['lp_per_s_cpu']:9.0f} LP/s cpu")

@@ -7,7 +7,9 @@ Each scenario replays the receding horizon without a simulator: at every replan 
 perturbed by Gaussian noise (base position σ = 3 mm, joints σ = 0.01 rad, velocities
 σ = 0.03), then the MPC solves with no deadline. Solve 0 of each scenario is cold, the rest
 are warm. Printed per scenario: wall-clock solve time p50 / p99 / max [ms] (warm solves),
-the cold solve, iterations (median / max) and the status counts. ``--set`` overrides
+the solving thread's CPU time p50 / p99 (insensitive to other processes on the machine), the
+cold solve, iterations (median / max), the status counts, and the 500 Hz tracker's time per
+tick (p50 / p99 over 250 ticks on the last plan). ``--set`` overrides
 MpcSettings fields (tuning), e.g. ``--set ipopt_tol=1e-3``. The closed-loop version in the
 MuJoCo twin comes with ``ctcs sim``.
 """
@@ -80,6 +82,20 @@ def run(name: str, solves: int, overrides: dict[str, float], seed: int = 0) -> d
         accepted = mpc.plan
         k = min(int(round(period / accepted.dt_s)), accepted.knots - 1)
         q, v = accepted.q[k].copy(), accepted.v[k].copy()
+    # The 500 Hz tracking layer on the last plan: 250 ticks (0.5 s) of measured = planned state.
+    tracker = _core.mpc.Tracker(str(robot.urdf_path), cfg.tracker_settings(robot))
+    tracker.set_reference(ref)
+    plan = mpc.plan
+    tracker.set_plan(plan)
+    tick = cfg.loop.control_period_s
+    ticks = []
+    for j in range(250):
+        t = plan.t0_s + j * tick
+        k = min(int(j * tick / plan.dt_s), plan.knots - 1)
+        c0 = time.perf_counter()
+        tracker.update(t, plan.q[k], plan.v[k])
+        ticks.append(time.perf_counter() - c0)
+    ticks_ms = np.array(ticks[1:]) * 1e3
     warm = np.array(times[1:]) * 1e3
     warm_cpu = np.array(cpu[1:]) * 1e3
     return {
@@ -88,7 +104,9 @@ def run(name: str, solves: int, overrides: dict[str, float], seed: int = 0) -> d
         "nlp_variables_rows": list(mpc.nlp_size),
         "cold_ms": times[0] * 1e3,
         "p50_ms": float(np.percentile(warm, 50)),
+        "p95_ms": float(np.percentile(warm, 95)),
         "p99_ms": float(np.percentile(warm, 99)),
+        "share_over_50ms": float(np.mean(warm > 50.0)),
         "max_ms": float(warm.max()),
         "cpu_p50_ms": float(np.percentile(warm_cpu, 50)),
         "cpu_p99_ms": float(np.percentile(warm_cpu, 99)),
@@ -96,7 +114,26 @@ def run(name: str, solves: int, overrides: dict[str, float], seed: int = 0) -> d
         "iterations_max": int(max(iters[1:])),
         "iterations_cold": int(iters[0]),
         "status": dict(Counter(status)),
+        "tracker_p50_ms": float(np.percentile(ticks_ms, 50)),
+        "tracker_p99_ms": float(np.percentile(ticks_ms, 99)),
     }
+
+
+def _cpu_stat() -> list[int] | None:
+    """Aggregate /proc/stat CPU jiffies (Linux), for the hypervisor steal share of the run."""
+    try:
+        with open("/proc/stat") as f:
+            return [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+
+
+def _steal_share(before: list[int] | None) -> float | None:
+    after = _cpu_stat()
+    if before is None or after is None or len(after) < 8:
+        return None
+    d = [a - b for a, b in zip(after, before)]
+    return d[7] / max(sum(d), 1)
 
 
 def main() -> None:
@@ -109,18 +146,24 @@ def main() -> None:
     args = ap.parse_args()
     overrides = dict(kv.split("=", 1) for kv in args.set)
     t0 = time.perf_counter()
+    t0_stat = _cpu_stat()
     rows = [run(s, args.solves, overrides, args.seed) for s in args.scenario]
     all_warm = {"p99_ms_worst_scenario": max(r["p99_ms"] for r in rows)}
     doc = {"benchmark": "mpc_timing", "cpu_count": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
+           "steal_share": _steal_share(t0_stat),
            "overrides": overrides, "scenarios": rows, **all_warm, "wall_s": time.perf_counter() - t0}
     if args.json:
         print(json.dumps(doc, indent=2))
         return
-    print(f"load average {doc['load_average_1min']:.2f} on {doc['cpu_count']} cores; overrides {overrides}")
+    steal = "n/a" if doc["steal_share"] is None else f"{100 * doc['steal_share']:.1f} %"
+    print(f"load average {doc['load_average_1min']:.2f} on {doc['cpu_count']} cores, CPU steal {steal}; "
+          f"overrides {overrides}")
     for r in rows:
-        print(f"{r['scenario']:>16}: p50 {r['p50_ms']:6.1f}  p99 {r['p99_ms']:6.1f}  max {r['max_ms']:6.1f} ms"
+        print(f"{r['scenario']:>16}: p50 {r['p50_ms']:6.1f}  p95 {r['p95_ms']:6.1f}  p99 {r['p99_ms']:6.1f}  "
+              f"max {r['max_ms']:6.1f} ms ({100 * r['share_over_50ms']:.1f} % > 50 ms)"
               f"  (cpu p50 {r['cpu_p50_ms']:.1f} p99 {r['cpu_p99_ms']:.1f}; cold {r['cold_ms']:.1f} ms, {r['iterations_cold']} it)  it. median "
-              f"{r['iterations_median']:.0f} max {r['iterations_max']}  {r['status']}")
+              f"{r['iterations_median']:.0f} max {r['iterations_max']}  {r['status']}  "
+              f"tracker p50 {r['tracker_p50_ms']:.2f} p99 {r['tracker_p99_ms']:.2f} ms")
 
 
 if __name__ == "__main__":

@@ -32,21 +32,31 @@ py::array_t<std::int8_t> to_numpy(const std::vector<BasisStatus>& v) {
   return a;
 }
 
+void require(bool ok, const char* msg) {
+  if (!ok) throw py::value_error(msg);
+}
 void require(bool ok, const std::string& msg) {
   if (!ok) throw py::value_error(msg);
 }
 
+bool all_finite(const double* a, py::ssize_t count) {
+  bool ok = true;
+  for (py::ssize_t e = 0; e < count; ++e) ok &= std::isfinite(a[e]);
+  return ok;
+}
+
 void check_shape(const DArray& a, const char* name, std::initializer_list<py::ssize_t> shape) {
+  bool ok = a.ndim() == static_cast<py::ssize_t>(shape.size());
+  py::ssize_t d = 0;
+  for (auto s : shape) ok = ok && a.shape(d++) == s;
+  if (ok) return;
   std::string want = "(";
   for (auto s : shape) want += std::to_string(s) + ",";
   want += ")";
   std::string got = "(";
-  for (py::ssize_t d = 0; d < a.ndim(); ++d) got += std::to_string(a.shape(d)) + ",";
+  for (py::ssize_t k = 0; k < a.ndim(); ++k) got += std::to_string(a.shape(k)) + ",";
   got += ")";
-  bool ok = a.ndim() == static_cast<py::ssize_t>(shape.size());
-  py::ssize_t d = 0;
-  for (auto s : shape) ok = ok && a.shape(d++) == s;
-  require(ok, std::string(name) + " must have shape " + want + ", got " + got);
+  throw py::value_error(std::string(name) + " must have shape " + want + ", got " + got);
 }
 
 Basis basis_from_arrays(const I8Array& col, const I8Array& row, int n, int m) {
@@ -247,7 +257,7 @@ void bind_lp(py::module_& m) {
       "solve_batch",
       [](DArray c, DArray A, DArray rl, DArray rh, DArray cl, DArray ch, py::object variant_c,
          int variant_col, py::object variant_col_values, const std::string& warm_start, int threads,
-         const LpSettings* settings) {
+         const LpSettings* settings, bool solutions) {
         require(A.ndim() == 3, "A must be 3-D (P, m, n)");
         const int P = static_cast<int>(A.shape(0)), m = static_cast<int>(A.shape(1)),
                   n = static_cast<int>(A.shape(2));
@@ -277,12 +287,11 @@ void bind_lp(py::module_& m) {
           if (!has_vc) V = static_cast<int>(vcol.shape(1));
           check_shape(vcol, "variant_col_values", {P, V, m});
           require(variant_col >= 0 && variant_col < n, "variant_col must index a column of A");
-          for (py::ssize_t e = 0; e < vcol.size(); ++e)
-            require(std::isfinite(vcol.data()[e]), "variant_col_values must be finite");
+          require(all_finite(vcol.data(), vcol.size()), "variant_col_values must be finite");
         } else {
           require(variant_col == -1, "variant_col given without variant_col_values");
         }
-        if (has_vc) for (py::ssize_t e = 0; e < vc.size(); ++e) require(std::isfinite(vc.data()[e]), "variant_c must be finite");
+        if (has_vc) require(all_finite(vc.data(), vc.size()), "variant_c must be finite");
         for (int p = 0; p < P; ++p) {
           LpView v;
           v.n = n;
@@ -294,12 +303,14 @@ void bind_lp(py::module_& m) {
           v.col_lo = cl.data() + static_cast<long>(p) * n;
           v.col_hi = ch.data() + static_cast<long>(p) * n;
           const std::string err = validate(v);
-          require(err.empty(), "problem " + std::to_string(p) + ": " + err);
+          if (!err.empty()) throw py::value_error("problem " + std::to_string(p) + ": " + err);
         }
         const int S = 1 + V;
         BatchResult r;
-        py::array_t<std::int8_t> status({P, S}), col_status({P, S, n}), row_status({P, S, m});
-        py::array_t<double> obj({P, S}), x({P, S, n}), act({P, S, m}), y({P, S, m}), z({P, S, n}),
+        // without solutions the per-solve arrays are empty (0 along the last axis)
+        const int ns = solutions ? n : 0, ms = solutions ? m : 0;
+        py::array_t<std::int8_t> status({P, S}), col_status({P, S, ns}), row_status({P, S, ms});
+        py::array_t<double> obj({P, S}), x({P, S, ns}), act({P, S, ms}), y({P, S, ms}), z({P, S, ns}),
             margin({P, S});
         py::array_t<std::int32_t> iters({P, S});
         BatchInput in;
@@ -319,12 +330,14 @@ void bind_lp(py::module_& m) {
         BatchOutput out;
         out.status = status.mutable_data();
         out.objective = obj.mutable_data();
-        out.x = x.mutable_data();
-        out.row_activity = act.mutable_data();
-        out.y = y.mutable_data();
-        out.z = z.mutable_data();
-        out.col_status = col_status.mutable_data();
-        out.row_status = row_status.mutable_data();
+        if (solutions) {
+          out.x = x.mutable_data();
+          out.row_activity = act.mutable_data();
+          out.y = y.mutable_data();
+          out.z = z.mutable_data();
+          out.col_status = col_status.mutable_data();
+          out.row_status = row_status.mutable_data();
+        }
         out.iterations = iters.mutable_data();
         out.margin = margin.mutable_data();
         const LpSettings st = settings ? *settings : LpSettings{};
@@ -347,11 +360,13 @@ void bind_lp(py::module_& m) {
       py::arg("c"), py::arg("A"), py::arg("row_lo"), py::arg("row_hi"), py::arg("col_lo"),
       py::arg("col_hi"), py::arg("variant_c") = py::none(), py::arg("variant_col") = -1,
       py::arg("variant_col_values") = py::none(), py::arg("warm_start") = "previous",
-      py::arg("threads") = 2, py::arg("settings") = py::none(),
+      py::arg("threads") = 2, py::arg("settings") = py::none(), py::arg("solutions") = true,
       "Solve P LPs of identical shape (A: (P, m, n), c/col bounds (P, n), row bounds (P, m)), each\n"
       "followed by V variants: objective variant_c[p, v] (P, V, n) and/or column `variant_col` of A\n"
       "replaced by variant_col_values[p, v] (P, V, m). Variants are warm-started from the previous\n"
-      "solve ('previous'), from the base LP ('base') or cold ('none'). std::threads, GIL released.");
+      "solve ('previous'), from the base LP ('base') or cold ('none'). std::threads, GIL released.\n"
+      "solutions=False returns only status, objective, iterations and margin (the per-solve arrays\n"
+      "x, row_activity, y, z, col_status, row_status then have a last axis of length 0).");
 }
 
 }  // namespace ctcs::bindings

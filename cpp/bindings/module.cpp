@@ -10,6 +10,7 @@ void bind_nlp(py::module_& m);
 void bind_lp(py::module_& m);
 void bind_candidates(py::module_& m);
 void bind_capability(py::module_& m);
+void bind_mpc(py::module_& m);
 }  // namespace ctcs::bindings
 
 PYBIND11_MODULE(_core, m) {
@@ -19,4 +20,5 @@ PYBIND11_MODULE(_core, m) {
   ctcs::bindings::bind_lp(m);
   ctcs::bindings::bind_candidates(m);
   ctcs::bindings::bind_capability(m);
+  ctcs::bindings::bind_mpc(m);
 }

@@ -15,17 +15,9 @@
 #include <atomic>
 #include <cmath>
 #include <cstring>
-#ifdef CTCS_LP_STATS
-#include <cstdio>
-#include <cstdlib>
-#endif
 #include <stdexcept>
 #include <thread>
 
-#ifdef CTCS_LP_STATS
-long g_stat_u0 = 0, g_stat_un = 0;
-long g_stat_rows = 0, g_stat_far = 0, g_stat_far10 = 0, g_stat_list = 0, g_stat_it2 = 0, g_stat_stale = 0, g_stat_exp = 0;
-#endif
 namespace ctcs::lp {
 
 namespace {
@@ -871,9 +863,6 @@ void SolverImpl::iterate(LpResult& out) {
       ns += row_epoch_[k] != epoch_;
     }
     if (ns) K.dot_rows_idx(lp_.A, n, n, st, ns, r_.data(), r_.data());
-#ifdef CTCS_LP_STATS
-    g_stat_stale += ns;
-#endif
   };
 
   if (!gamma_valid_) refresh_gamma();
@@ -909,14 +898,6 @@ void SolverImpl::iterate(LpResult& out) {
           continue;
         }
         classify_all();
-#ifdef CTCS_LP_STATS
-        if (nviol_ > 0 && !phase1) {
-          for (int t = 0; t < nviol_ && t < 3; ++t) {
-            const int k = vlist_[t];
-            fprintf(stderr, "viol k=%d (n=%d) r=%g lo=%g hi=%g key=%g path=%g s=%g\n", k, n, r_[k], lo_[k], hi_[k], key_[k], path_, scale_[k]);
-          }
-        }
-#endif
         refresh_keys();
         phase1 = nviol_ > 0;
         if (!phase1) {
@@ -987,9 +968,6 @@ void SolverImpl::iterate(LpResult& out) {
           nl += (key_[k] >= lim) & (key_[k] < need);
         }
         lim = need;
-#ifdef CTCS_LP_STATS
-        g_stat_exp++;
-#endif
         if (nl == first) break;
         refresh_stale(first, nl);
         K.dot_rows_idx(lp_.A, n, n, &list_[first], nl - first, d_.data(), delta_.data());
@@ -1108,10 +1086,6 @@ void SolverImpl::iterate(LpResult& out) {
       }
     }
 
-#ifdef CTCS_LP_STATS
-    if (getenv("LP_TRACE")) fprintf(stderr, "  it %d ph%d leave %d enter %d flip %d theta %.3g\n", iterations_, (int)phase1, kp, flip ? -1 : k_enter, (int)flip, theta);
-    if (!phase1) { g_stat_list += nl; g_stat_it2++; if (theta == 0.0) g_stat_far++; if (flip) g_stat_far10++; }
-#endif
     // --- step
     ++iterations_;
     if (phase1) ++phase1_iterations_;

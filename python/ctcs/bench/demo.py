@@ -73,8 +73,9 @@ class DemoReport:
                     f"{r.preset:<22} {m:<10} {x.surface or '(none)':<11} {x.objective:>8.4f} "
                     f"{caps.get('wrench') or 0.0:>8.3f} {caps.get('reach') or 0.0:>7.4f} "
                     f"{'—' if mob is None else format(mob, '.4f'):>8} {x.runtime_s:>9.3f} "
-                    + (f"{cmp_['speedup']:>7.2f}×  {'yes' if cmp_['agreement'] else 'no'}"
-                       if m == "ctcs" and cmp_["speedup"] is not None else f"{'':>8}"))
+                    + (f"{'1.00':>7}×  (reference)" if m == "exhaustive" else
+                       f"{cmp_['speedup']:>7.2f}×  {'yes' if cmp_['agreement'] else 'no'}"
+                       if cmp_["speedup"] is not None else f"{'—':>8}"))
         lines.append(f"{self.candidates_per_surface} candidates per surface, seed {self.seed}; "
                      "time = shared T1 screening + the method's own work (generation excluded)")
         if self.plot is not None:

@@ -6,8 +6,11 @@ methods through one :class:`~ctcs.selection.methods.ConditionRun`, and every met
 Ratios (speedup, agreement, objective gap) are therefore like-for-like within one run.
 
 ``jobs`` > 1 runs conditions in worker processes ("spawn" context); each worker builds its
-:class:`~ctcs.capability.ExactEvaluator` once, with one thread. Selections do not depend on
-``jobs``; only wall times do.
+:class:`~ctcs.capability.ExactEvaluator` once, with one thread — and so does a ``jobs`` = 1
+run: with several threads the evaluator's warm starts follow the thread scheduling and exact
+values vary from run to run in the last bits (~1e-13), with one they are bitwise
+reproducible. Selections and objectives therefore do not depend on ``jobs``; only wall times
+do. Use ``jobs`` to use the cores.
 """
 
 from __future__ import annotations
@@ -177,7 +180,9 @@ def run_bench(mode: str, conditions: str | int = "all", candidates_per_surface: 
 def _run_jobs(jobs_list: list[tuple[Any, ...]], workers: int, evaluator: ExactEvaluator | None,
               bar: ProgressLine) -> list[ConditionRecord]:
     if workers <= 1:
-        ev = evaluator if evaluator is not None else ExactEvaluator()
+        # One thread, as in the workers: the evaluator's warm starts follow its thread
+        # scheduling, so with more threads exact values vary run to run at ~1e-13.
+        ev = evaluator if evaluator is not None else ExactEvaluator(threads=1)
         out = []
         for name, i, s, n, meths in jobs_list:
             out.append(evaluate_condition(ev, name, seed=s, candidates_per_surface=n,

@@ -12,8 +12,8 @@ Per method, over the n conditions of one run:
 * speedup — Σ Exhaustive runtime / Σ method runtime, both measured in this run;
 * surface_selection_rate — surface → share of the method's certified conditions that select
   it (0 everywhere when it certifies none);
-* objective_gap_pct — 100 (mean_objective − mean_objective_Exhaustive) / |mean_objective_Exhaustive|;
-  None without Exhaustive or when its mean objective is 0.
+* objective_gap_pct — 100 (mean_objective − mean_objective_Exh) / |mean_objective_Exh|
+  (Exh = Exhaustive); None without Exhaustive or when its mean objective is 0.
 """
 
 from __future__ import annotations
@@ -104,7 +104,8 @@ def method_rows(records: Sequence[ConditionRecord], methods: Sequence[str],
     return rows
 
 
-def method_work(records: Sequence[ConditionRecord], methods: Sequence[str]) -> dict[str, MethodWork]:
+def method_work(records: Sequence[ConditionRecord],
+                methods: Sequence[str]) -> dict[str, MethodWork]:
     n = len(records)
     out: dict[str, MethodWork] = {}
     for m in methods:
@@ -118,7 +119,8 @@ def method_work(records: Sequence[ConditionRecord], methods: Sequence[str]) -> d
     return out
 
 
-def d1_availability(records: Sequence[ConditionRecord], surfaces: Sequence[str]) -> dict[str, float]:
+def d1_availability(records: Sequence[ConditionRecord],
+                    surfaces: Sequence[str]) -> dict[str, float]:
     """Surface → its share of D1, averaged over the conditions whose D1 is not empty."""
     shares = []
     for r in records:
@@ -131,7 +133,8 @@ def d1_availability(records: Sequence[ConditionRecord], surfaces: Sequence[str])
     return {s: float(v) for s, v in zip(surfaces, mean)}
 
 
-def d1_pass_rate(records: Sequence[ConditionRecord], surfaces: Sequence[str]) -> dict[str, float]:
+def d1_pass_rate(records: Sequence[ConditionRecord],
+                 surfaces: Sequence[str]) -> dict[str, float]:
     """Surface → share of its candidates that enter D1 (pooled over conditions)."""
     out = {}
     for s in surfaces:

@@ -62,7 +62,7 @@ def plot_conditions(records: Sequence[ConditionRecord], methods: Sequence[str], 
     ax_t.set_ylabel("runtime [s]")
     if all(r.methods[m].runtime_s > 0 for r in records for m in methods):
         ax_t.set_yscale("log")
-    ax_t.set_xlabel("condition")
+    ax_t.set_xlabel("condition (direction/magnitude N)")
     if len(records) <= 24:
         ax_t.set_xticks(x, [r.preset.split("/", 2)[2] for r in records], rotation=60,
                         ha="right", fontsize="x-small")

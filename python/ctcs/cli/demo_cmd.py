@@ -25,7 +25,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "capabilities, runtime, speedup and agreement, and writes demo.png.")
     p.add_argument("--candidates-per-surface", metavar="N", default="300",
                    help="candidates per surface (default 300)")
-    p.add_argument("--seed", metavar="S", default="0", help="candidate seed, integer >= 0 (default 0)")
+    p.add_argument("--seed", metavar="S", default="0",
+                   help="candidate seed, integer >= 0 (default 0)")
     p.add_argument("--out", metavar="DIR", default="out/demo",
                    help="output directory of demo.png (default out/demo)")
     p.add_argument("--json", action="store_true", help="print one JSON document")

@@ -270,7 +270,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     from ctcs.cli.twin_cmd import add_parser as add_twin_parser
 
+    from ctcs.cli.bench_cmd import add_parser as add_bench_parser
+    from ctcs.cli.demo_cmd import add_parser as add_demo_parser
+
     add_twin_parser(sub)
+    add_bench_parser(sub)
+    add_demo_parser(sub)
     return p
 
 

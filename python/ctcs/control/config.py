@@ -43,13 +43,20 @@ def _section(raw: Any, name: str) -> dict[str, Any]:
     return raw[name]
 
 
-def _fill(cls: type, sec: dict[str, Any], where: str, **checks: dict[str, bool]):
+def _fill(cls: type, sec: dict[str, Any], where: str, given: dict[str, Any] | None = None,
+          **checks: dict[str, bool]):
+    """cls(**sec) with every key required, no unknown key, numbers finite (>= 0 unless
+    ``checks`` says otherwise). ``given``: fields already built (nested sections)."""
+    given = given or {}
     names = {f.name for f in fields(cls)}
     unknown = set(sec) - names
     if unknown:
         raise ControllerConfigError(f"{where}: unknown key(s) {sorted(unknown)}")
     kwargs = {}
     for f in fields(cls):
+        if f.name in given:
+            kwargs[f.name] = given[f.name]
+            continue
         if f.name not in sec:
             raise ControllerConfigError(f"{where}.{f.name}: missing key")
         v = sec[f.name]
@@ -244,15 +251,13 @@ def load_controller_config(path: str | Path | None = None) -> ControllerConfig:
         raise ControllerConfigError(f"{p}: not a {CONTROLLER_SCHEMA} file")
 
     loop_raw = dict(_section(raw, "loop"))
-    lock = loop_raw.pop("lockstep_deadline", None)
-    if lock is None or lock == "none":
-        lock_s = math.inf
-    else:
-        lock_s = _finite(lock, "loop.lockstep_deadline", positive=True)
+    if "lockstep_deadline" not in loop_raw:
+        raise ControllerConfigError("loop.lockstep_deadline: missing key (a time in s, or none)")
+    lock = loop_raw.pop("lockstep_deadline")
+    lock_s = math.inf if lock in (None, "none") else _finite(lock, "loop.lockstep_deadline", positive=True)
     pos = {"positive": True}
-    loop = _fill(LoopConfig, {**loop_raw, "lockstep_deadline_s": 1.0}, "loop",
+    loop = _fill(LoopConfig, loop_raw, "loop", {"lockstep_deadline_s": lock_s},
                  replan_period_s=pos, control_period_s=pos, solve_deadline_s=pos)
-    loop = LoopConfig(loop.replan_period_s, loop.control_period_s, loop.solve_deadline_s, lock_s)
     if loop.control_period_s > loop.replan_period_s:
         raise ControllerConfigError("loop: control_period_s must not exceed replan_period_s")
 
@@ -264,11 +269,8 @@ def load_controller_config(path: str | Path | None = None) -> ControllerConfig:
                   tol=pos, constr_viol_tol_N=pos, acceptable_tol=pos,
                   acceptable_constr_viol_tol_N=pos, mu_init_cold=pos,
                   mu_init_warm=pos, warm_start_push=pos)
-    mpc_raw["weights"], mpc_raw["ipopt"] = 0.0, 0.0
-    mpc = _fill(MpcConfig, mpc_raw, "mpc", dt_s=pos, ee_wrench_max=pos, torque_limit_fraction=pos,
-                weights={"nonneg": True}, ipopt={"nonneg": True})
-    mpc = MpcConfig(mpc.horizon_knots, mpc.dt_s, weights, mpc.ee_wrench_max,
-                    mpc.torque_limit_fraction, ipopt)
+    mpc = _fill(MpcConfig, mpc_raw, "mpc", {"weights": weights, "ipopt": ipopt},
+                dt_s=pos, ee_wrench_max=pos, torque_limit_fraction=pos)
     if mpc.horizon_knots < 2:
         raise ControllerConfigError("mpc.horizon_knots: must be >= 2")
     if not 0 < mpc.torque_limit_fraction <= 1:

@@ -83,6 +83,8 @@ class Controller:
         self._times: list[float] = []
         self._iters: list[int] = []
         self._last_status = "hold"
+        self._counts = (0, 0, 0)          # (solves, deadline misses, failures), read from the MPC
+        self._accepted: Any | None = None  # copy of the MPC's current plan after the last solve
         self._worker_error: BaseException | None = None
         self.set_reference(reference)
         if mode == "realtime":
@@ -110,8 +112,10 @@ class Controller:
             raise RuntimeError("MPC worker failed") from self._worker_error
         self._steps += 1
         if t_s >= self._next_replan - 1e-9:
-            self._next_replan = (t_s if math.isinf(self._next_replan) else self._next_replan) \
-                + self.config.loop.replan_period_s
+            period = self.config.loop.replan_period_s
+            # On the 10 Hz grid from the first replan; after a gap, restart the grid at t_s.
+            nxt = self._next_replan + period
+            self._next_replan = nxt if t_s < nxt - 1e-9 else t_s + period
             self._replan(t_s, q, v)
         if self.mode == "realtime":
             with self._lock:
@@ -122,18 +126,21 @@ class Controller:
 
     @property
     def stats(self) -> ControllerStats:
+        # Counters are copied from the MPC by the thread that ran the solve, so reading them
+        # never touches the MPC while a solve is running.
         with self._lock:
+            solves, misses, failures = self._counts
             return ControllerStats(
-                steps=self._steps, replans=self._replans, solves=self.mpc.solves,
-                deadline_misses=self.mpc.deadline_misses, failures=self.mpc.failures,
+                steps=self._steps, replans=self._replans, solves=solves,
+                deadline_misses=misses, failures=failures,
                 replans_skipped=self._skipped, solve_times_s=tuple(self._times),
                 iterations=tuple(self._iters), last_plan_status=self._last_status)
 
     @property
     def plan(self):
-        """The MPC's current (last accepted) plan."""
+        """The MPC's current (last accepted) plan after the last finished solve (None before)."""
         with self._lock:
-            return self.mpc.plan
+            return self._accepted
 
     def wait_idle(self, timeout_s: float = 5.0) -> bool:
         """Real-time mode: wait until no solve is running (tests, shutdown)."""
@@ -166,7 +173,10 @@ class Controller:
             raise ControllerError(f"{name}: contains NaN or inf")
         return a
 
-    def _record(self, plan: Any) -> None:
+    def _record(self, plan: Any, accepted: Any) -> None:
+        """Bookkeeping after a solve (caller holds the lock in real-time mode)."""
+        self._counts = (self.mpc.solves, self.mpc.deadline_misses, self.mpc.failures)
+        self._accepted = accepted
         self._times.append(plan.solve_time_s)
         self._iters.append(plan.iterations)
         self._last_status = plan.status
@@ -179,8 +189,9 @@ class Controller:
         if self.mode == "lockstep":
             self.mpc.set_observation(t_s, q, v)
             plan = self.mpc.solve(self.config.loop.lockstep_deadline_s)
-            self._record(plan)
-            self.tracker.set_plan(self.mpc.plan)
+            accepted = self.mpc.plan
+            self._record(plan, accepted)
+            self.tracker.set_plan(accepted)
             return
         with self._wake:
             if self._busy or self._request is not None:
@@ -202,6 +213,7 @@ class Controller:
                 self.mpc.set_observation(t_s, q, v)
                 plan = self.mpc.solve(self.config.loop.solve_deadline_s)
                 accepted = self.mpc.plan
+                counts = (self.mpc.solves, self.mpc.deadline_misses, self.mpc.failures)
             except BaseException as e:  # surfaced by the next step()
                 with self._wake:
                     self._worker_error = e
@@ -209,7 +221,8 @@ class Controller:
                     self._wake.notify_all()
                 return
             with self._wake:
-                self._record(plan)
+                self._record(plan, accepted)
+                self._counts = counts
                 self._pending = accepted
                 self._busy = False
                 self._wake.notify_all()

@@ -1,0 +1,215 @@
+// Shared value types of the controller (SPEC §7): settings, the MPC reference, the plan,
+// the contact schedule and the motor command. Pinocchio-free, so that bindings and light
+// translation units can include it.
+//
+// Conventions (docs/controller.md):
+//  * q (nq = 26) = (base position [m] (3), base quaternion x y z w (4), 19 joints [rad]);
+//    v (nv = 25) = (base linear velocity [m/s] and angular velocity [rad/s], both in the base
+//    frame, 19 joint rates [rad/s]) — Pinocchio's free-flyer convention.
+//  * Feet in tree order FL, FR, RL, RR; the 19 motors in tree order (FL, FR, RL, RR legs as
+//    hip, thigh, calf, then nero_joint1..7).
+//  * Forces and wrenches are world-aligned; every contact force is the force applied TO the
+//    robot; the end-effector wrench (force [N], moment [N·m]) is the wrench applied TO the
+//    end effector by the environment.
+#pragma once
+
+#include <array>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace ctcs::mpc {
+
+constexpr int kNumFeet = 4;
+constexpr int kNumMotors = 19;
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+/// Stance flag per foot (FL, FR, RL, RR): true = the foot is on the ground.
+using StanceMask = std::array<bool, kNumFeet>;
+
+// ---------------------------------------------------------------------------------------------
+// Contact schedule.
+
+enum class GaitKind {
+  kStand,  ///< four-foot stance at every time (sticking)
+  kTrot,   ///< diagonal trot: FL+RR stance during the first half period, FR+RL the second
+};
+
+/// The contact schedule of the reference. Trot: phase φ = frac((t − t0_s) / period_s);
+/// φ ∈ [0, 0.5): FL+RR in stance (FR, RL swing); φ ∈ [0.5, 1): FR+RL in stance.
+struct GaitSchedule {
+  GaitKind kind = GaitKind::kStand;
+  double period_s = 0.5;  ///< full trot cycle [s] (two stance phases of period_s / 2)
+  double t0_s = 0.0;      ///< start of the first FL+RR stance phase [s]
+
+  StanceMask stance(double t_s) const;
+  /// Phase in the current stance/swing half period, in [0, 1) (0 for kStand).
+  double half_phase(double t_s) const;
+  /// Start time [s] of the half period that contains t_s (t_s for kStand).
+  double half_start(double t_s) const;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Support contact (the plate).
+
+enum class SupportMode { kNone, kSticking, kSliding };
+
+struct SupportContact {
+  SupportMode mode = SupportMode::kNone;
+  std::string frame = "plate_face";          ///< robot contact point: plate_face or plate_edge
+  Eigen::Vector3d normal{0.0, -1.0, 0.0};    ///< unit surface normal, pointing toward the robot
+  double mu_static = 0.5;                    ///< sticking: static cone μ_s (inner pyramid μ_s/√2)
+  double mu_kinetic = 0.3;                   ///< sliding: kinetic friction μ_k
+};
+
+// ---------------------------------------------------------------------------------------------
+// Reference.
+
+struct Reference {
+  Eigen::VectorXd q_ref;                       ///< target configuration (nq,) (the candidate)
+  double t_ref_s = 0.0;                        ///< time at which q_ref and ee_position_m hold [s]
+  Eigen::Vector3d base_velocity_mps = Eigen::Vector3d::Zero();  ///< v_b^d, world [m/s]
+  Eigen::Vector3d ee_position_m = Eigen::Vector3d::Zero();      ///< p_e^d at t_ref_s, world [m]
+  Vector6d ee_wrench = Vector6d::Zero();       ///< w_e^d applied TO the EE, world [N, N·m]
+  GaitSchedule gait;                           ///< contact schedule of the feet
+  SupportContact support;                      ///< plate contact (or none)
+};
+
+// ---------------------------------------------------------------------------------------------
+// MPC settings (configs/controller.yaml, section mpc; defaults live in the YAML file, the
+// values below only make a default-constructed struct valid).
+
+struct MpcSettings {
+  std::array<std::string, kNumFeet> foot_frames{"FL_foot", "FR_foot", "RL_foot", "RR_foot"};
+  std::string ee_frame = "ee";
+  int horizon_knots = 10;                 ///< N intervals (N + 1 knots)
+  double dt_s = 0.05;                     ///< knot spacing [s]
+  // Costs (½ w ‖r‖², units of the residual r in the key).
+  double w_base_position_per_m2 = 2.0e3;
+  double w_base_orientation_per_rad2 = 5.0e2;
+  double w_leg_joint_per_rad2 = 5.0;
+  double w_arm_joint_per_rad2 = 5.0;
+  double terminal_weight_factor = 5.0;    ///< multiplies the configuration weights at knot N
+  double w_com_velocity_per_mps2 = 2.0e2; ///< COM velocity − v_b^d
+  double w_base_angular_velocity_per_radps2 = 5.0;
+  double w_joint_velocity_per_radps2 = 0.1;
+  double w_ee_position_per_m2 = 5.0e3;
+  double w_ee_force_per_N2 = 10.0;
+  double w_ee_moment_per_Nm2 = 100.0;
+  double w_foot_force_per_N2 = 1.0e-3;    ///< on the pyramid generator weights β [N]
+  double w_support_force_per_N2 = 1.0e-3;
+  // Contacts.
+  double mu_ground = 0.6;                 ///< foot–ground μ (inner pyramid μ/√2)
+  double foot_force_min_N = 5.0;          ///< stance normal force lower bound (β ≥ f_min / 4)
+  double foot_force_max_N = 300.0;
+  double support_force_max_N = 300.0;
+  double foot_ground_height_m = 0.022;    ///< foot frame height when touching the ground
+  double ee_wrench_max = 1.0e3;           ///< box on the EE wrench variables [N, N·m]
+  double torque_limit_fraction = 1.0;     ///< |u| ≤ fraction · effort limit of the URDF
+  // Ipopt.
+  double ipopt_tol = 1e-4;
+  double ipopt_constr_viol_tol_N = 1e-4;  ///< on rows scaled to N, rad, m (docs)
+  double ipopt_acceptable_tol = 1e-2;
+  double ipopt_acceptable_constr_viol_tol_N = 1e-3;  ///< an "acceptable" plan violates rows by less
+  int ipopt_acceptable_iter = 1;
+  int ipopt_max_iter = 60;
+  double ipopt_mu_init_cold = 1e-1;
+  double ipopt_mu_init_warm = 1e-4;
+  double ipopt_warm_start_push = 1e-5;    ///< warm_start_{bound,slack_bound,mult_bound}_{push,frac}
+  bool warm_start_duals = true;
+  int ipopt_mumps_pivot_order = 0;        ///< MUMPS ordering (0 = AMD; Ipopt default 7 = auto)
+  bool ipopt_mumps_scaling = false;       ///< MUMPS scaling / permuting scaling on or off
+  int ipopt_print_level = 0;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Plan.
+
+/// Status of the solve that produced (or tried to replace) a plan.
+enum class PlanStatus {
+  kHold,            ///< no solve yet: hold the observed configuration
+  kSolved,          ///< Ipopt converged (tolerance)
+  kAcceptable,      ///< Ipopt stopped at an acceptable point
+  kDeadlineMissed,  ///< stopped at the deadline: the previous plan is kept
+  kFailed,          ///< Ipopt failed (infeasible, iteration limit, …): the previous plan is kept
+};
+const char* to_string(PlanStatus s);
+
+struct Plan {
+  PlanStatus status = PlanStatus::kHold;
+  int solve_index = -1;       ///< number of the solve that produced the arrays (−1: hold)
+  double t0_s = 0.0;          ///< time of knot 0 [s]
+  double dt_s = 0.05;         ///< knot spacing [s]
+  Eigen::MatrixXd q;          ///< (N+1, nq) configurations (q[0] = observation)
+  Eigen::MatrixXd v;          ///< (N+1, nv) velocities (v[0] = observation)
+  Eigen::MatrixXd u;          ///< (N, 19) quasi-static joint torques [N·m] over interval k
+  Eigen::MatrixXd foot_forces;    ///< (N, 12) world forces on the feet FL, FR, RL, RR [N]
+  Eigen::MatrixXd support_force;  ///< (N, 3) world force on the plate contact point [N]
+  Eigen::MatrixXd ee_wrench;      ///< (N, 6) wrench applied TO the EE [N, N·m]
+  Eigen::MatrixXi stance;         ///< (N+1, 4) stance flags (1 = stance) FL, FR, RL, RR
+  // Statistics of the solve attempt that returned this object.
+  double solve_time_s = 0.0;
+  int iterations = 0;
+  double objective = 0.0;
+  double constraint_violation = 0.0;  ///< max scaled row violation of the returned arrays
+  int knots() const { return static_cast<int>(q.rows()); }
+  bool fresh() const { return status == PlanStatus::kSolved || status == PlanStatus::kAcceptable; }
+};
+
+// ---------------------------------------------------------------------------------------------
+// Tracker.
+
+struct TrackerSettings {
+  std::array<std::string, kNumFeet> foot_frames{"FL_foot", "FR_foot", "RL_foot", "RR_foot"};
+  std::string ee_frame = "ee";
+  // Low-level PD gains sent with the command (N·m/rad, N·m·s/rad).
+  double leg_kp_Nm_per_rad = 30.0;
+  double leg_kd_Nms_per_rad = 1.0;
+  double swing_kp_Nm_per_rad = 30.0;
+  double swing_kd_Nms_per_rad = 1.0;
+  double arm_kp_Nm_per_rad = 30.0;
+  double arm_kd_Nms_per_rad = 1.0;
+  // Task-space feedback inside the QP (accelerations).
+  double base_kp_per_s2 = 100.0;
+  double base_kd_per_s = 20.0;
+  double joint_kp_per_s2 = 100.0;
+  double joint_kd_per_s = 20.0;
+  double swing_kp_per_s2 = 400.0;
+  double swing_kd_per_s = 40.0;
+  double contact_kd_per_s = 20.0;         ///< stance feet: J a + J̇ v = −kd J v
+  // QP weights (½ w ‖r‖²).
+  double w_base_acceleration = 10.0;
+  double w_joint_acceleration = 1.0;
+  double w_swing_acceleration = 100.0;
+  double w_force_per_N2 = 1.0e-2;          ///< contact forces − plan
+  double w_torque_per_Nm2 = 1.0e-4;
+  // Limits.
+  double mu_ground = 0.6;
+  double foot_force_min_N = 1.0;
+  double foot_force_max_N = 300.0;
+  double support_force_max_N = 300.0;
+  double torque_limit_fraction = 1.0;
+  double foot_ground_height_m = 0.022;
+  // Gait (swing-foot trajectories).
+  double swing_height_m = 0.06;           ///< apex of the swing above lift-off
+  double step_length_max_m = 0.12;        ///< clamp of the horizontal step (lift-off → touchdown)
+  // proxsuite.
+  double qp_eps_abs = 1e-6;
+  int qp_max_iter = 200;
+};
+
+enum class TrackerStatus { kNoPlan, kOptimal, kInfeasibleClipped };
+const char* to_string(TrackerStatus s);
+
+/// One 500 Hz command, per motor in tree order (19): the motor law is
+/// τ = tau_ff + kp (q_des − q) + kd (qd_des − q̇).
+struct MotorCommand {
+  Eigen::VectorXd q_des, qd_des, kp, kd, tau_ff;  ///< (19,) each [rad, rad/s, N·m/rad, N·m·s/rad, N·m]
+  TrackerStatus status = TrackerStatus::kNoPlan;
+  StanceMask stance{true, true, true, true};
+  int qp_iterations = 0;
+  double qp_time_s = 0.0;
+};
+
+}  // namespace ctcs::mpc

@@ -1,0 +1,137 @@
+"""The controller loop (lockstep and real time on one code path), its configuration and the
+reference builder."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from ctcs.control import (
+    Controller,
+    ControllerConfigError,
+    ControllerError,
+    ReferenceError,
+    load_controller_config,
+    make_reference,
+    reference_from_task,
+)
+
+from plan_checks import WALL
+
+
+def _run(ctrl, q, v, duration_s, dt):
+    cmds = []
+    for i in range(int(round(duration_s / dt))):
+        cmds.append(ctrl.step(i * dt, q, v))
+    return cmds
+
+
+def test_lockstep_is_deterministic_and_replans_at_10_hz(robot, cfg):
+    q0 = robot.nominal_stand
+    ref = make_reference(q0, ee_wrench=[0, 0, -15, 0, 0, 0])
+    dt = cfg.loop.control_period_s
+    runs = []
+    for _ in range(2):
+        ctrl = Controller(ref, mode="lockstep")
+        cmds = _run(ctrl, q0, np.zeros(robot.nv), 0.25, dt)
+        runs.append((cmds, ctrl.stats))
+    (c1, s1), (c2, s2) = runs
+    assert s1.replans == 3  # t = 0, 0.1, 0.2
+    assert s1.steps == len(c1) == 125
+    assert s1.deadline_misses == 0 and s1.failures == 0 and s1.replans_skipped == 0
+    for a, b in zip(c1, c2):
+        np.testing.assert_array_equal(a.tau_ff, b.tau_ff)
+        np.testing.assert_array_equal(a.q_des, b.q_des)
+    assert s1.iterations == s2.iterations
+    assert all(c.status == "optimal" for c in c1)
+    np.testing.assert_allclose(c1[-1].q_des, q0[7:], atol=2e-2)
+
+
+def test_realtime_worker_hands_over_plans_and_counts_misses(robot, cfg):
+    q0 = robot.nominal_stand
+    ref = make_reference(q0)
+    dt = cfg.loop.control_period_s
+    with Controller(ref, mode="realtime") as ctrl:
+        first = ctrl.step(0.0, q0, np.zeros(robot.nv))
+        # The solve runs on the worker and step never waits for it: the first tick normally
+        # has no plan yet (hold command).
+        assert first.status in ("no_plan", "optimal")
+        assert ctrl.wait_idle(10.0)
+        cmd = ctrl.step(dt, q0, np.zeros(robot.nv))
+        assert cmd.status == "optimal"
+        assert ctrl.stats.solves == 1 and ctrl.plan.fresh
+    # A deadline no solve can meet: every solve is counted as missed, the plan stays the hold plan.
+    tight = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, solve_deadline_s=1e-6))
+    with Controller(ref, mode="realtime", config=tight) as ctrl:
+        for i in range(3):
+            ctrl.step(i * cfg.loop.replan_period_s, q0, np.zeros(robot.nv))
+            assert ctrl.wait_idle(10.0)
+        st = ctrl.stats
+        assert st.deadline_misses == 3 and st.solves == 3
+        assert st.last_plan_status == "deadline_missed"
+        assert ctrl.plan.status == "hold"
+
+
+def test_controller_rejects_bad_input(robot):
+    q0 = robot.nominal_stand
+    ref = make_reference(q0)
+    with pytest.raises(ControllerError, match="mode"):
+        Controller(ref, mode="fast")
+    ctrl = Controller(ref)
+    with pytest.raises(ControllerError, match=r"q: expected shape \(26,\)"):
+        ctrl.step(0.0, q0[:20], np.zeros(robot.nv))
+    with pytest.raises(ControllerError, match="NaN"):
+        ctrl.step(0.0, q0, np.full(robot.nv, np.nan))
+    with pytest.raises(ControllerError, match="t_s"):
+        ctrl.step(math.nan, q0, np.zeros(robot.nv))
+
+
+def test_config_loads_and_validates(tmp_path, cfg):
+    assert cfg.mpc.horizon_knots * cfg.mpc.dt_s == pytest.approx(cfg.mpc.horizon_s)
+    assert cfg.loop.lockstep_deadline_s == math.inf
+    assert cfg.loop.replan_period_s == pytest.approx(0.1) and cfg.loop.control_period_s == pytest.approx(0.002)
+    raw = yaml.safe_load(cfg.source_path.read_text())
+    bad = dict(raw, mpc=dict(raw["mpc"], dt_s=-0.05))
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml.safe_dump(bad))
+    with pytest.raises(ControllerConfigError, match="mpc.dt_s"):
+        load_controller_config(p)
+    bad = dict(raw, tracker={k: v for k, v in raw["tracker"].items() if k != "leg_kp_Nm_per_rad"})
+    p.write_text(yaml.safe_dump(bad))
+    with pytest.raises(ControllerConfigError, match="tracker.leg_kp_Nm_per_rad: missing"):
+        load_controller_config(p)
+    bad = dict(raw, gait=dict(raw["gait"], trot_period=0.5))
+    p.write_text(yaml.safe_dump(bad))
+    with pytest.raises(ControllerConfigError, match="unknown key"):
+        load_controller_config(p)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.mpc.dt_s = 1.0  # type: ignore[misc]
+
+
+def test_reference_from_task_and_bad_references(robot):
+    from ctcs.scene import load_scene
+    from ctcs.task import TaskSpec
+
+    scene = load_scene()
+    wall = scene.surface("wall")
+    task = TaskSpec(mode="walking", ee_wrench=[0, 20, 0, 0, 0, 0])
+    ref = reference_from_task(task, robot.nominal_stand, wall)
+    assert ref.support.mode.name == "SLIDING" and ref.support.frame == "plate_face"
+    assert ref.support.mu_kinetic == wall.mu_kinetic
+    assert ref.gait.kind.name == "TROT"
+    np.testing.assert_allclose(ref.ee_position_m, wall.stance_point_m + task.ee_position_m)
+    np.testing.assert_allclose(ref.base_velocity_mps, [0.1, 0, 0])
+    stick = reference_from_task(TaskSpec(mode="sticking", ee_wrench=np.zeros(6)), robot.nominal_stand, wall)
+    assert stick.support.mode.name == "STICKING" and stick.gait.kind.name == "STAND"
+    with pytest.raises(ReferenceError, match="support_normal"):
+        make_reference(robot.nominal_stand, support="sticking")
+    with pytest.raises(ReferenceError, match="unknown frame 'plate_back'"):
+        make_reference(robot.nominal_stand, support="sticking", **dict(WALL, support_frame="plate_back"))
+    with pytest.raises(ReferenceError, match="q_ref"):
+        make_reference(np.zeros(5))
+    with pytest.raises(ReferenceError, match="ee_wrench"):
+        make_reference(robot.nominal_stand, ee_wrench=[0, 0, np.inf, 0, 0, 0])

@@ -1,0 +1,195 @@
+"""The 500 Hz tracking layer (ctcs._core.mpc.Tracker): its QP meets its constraints (whole-body
+dynamics recomputed with Pinocchio in Python, contacts, friction, torque limits), swing-foot
+trajectories, the contact schedule, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ctcs.control import make_reference
+
+from plan_checks import FEET, WALL
+
+
+@pytest.fixture()
+def make_tracker(robot, cfg):
+    from ctcs import _core
+
+    def make(**overrides):
+        s = cfg.tracker_settings(robot)
+        for k, v in overrides.items():
+            setattr(s, k, v)
+        return _core.mpc.Tracker(str(robot.urdf_path), s)
+
+    return make
+
+
+def _plan(make_mpc, ref, q, v):
+    mpc = make_mpc()
+    mpc.set_reference(ref)
+    mpc.set_observation(0.0, q, v)
+    plan = mpc.solve()
+    assert plan.fresh
+    return plan
+
+
+def _check_qp(robot, trk, cmd, q, v, settings, support=None):
+    """Whole-body dynamics M a + b = Sᵀτ + Σ Jᵀ f + J_cᵀ λ + J_eᵀ w, stance contacts, friction,
+    torque limits — recomputed from the QP solution with Pinocchio."""
+    m, d = robot.model, robot.data
+    rep = trk.last_qp
+    assert rep.qp_status == "solved"
+    M = pin.crba(m, d, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    b = pin.nonLinearEffects(m, d, q, v)
+    rhs = np.zeros(robot.nv)
+    rhs[6:] = rep.tau
+    F = rep.foot_forces.reshape(4, 3)
+    for i, f in enumerate(FEET):
+        rhs += pin.computeFrameJacobian(m, d, q, m.getFrameId(f), pin.LOCAL_WORLD_ALIGNED)[:3].T @ F[i]
+    if support is not None:
+        rhs += pin.computeFrameJacobian(m, d, q, m.getFrameId(support), pin.LOCAL_WORLD_ALIGNED)[:3].T @ rep.support_force
+    rhs += pin.computeFrameJacobian(m, d, q, m.getFrameId("ee"), pin.LOCAL_WORLD_ALIGNED).T @ rep.ee_wrench
+    dyn = np.abs(M @ rep.a + b - rhs).max()
+    assert dyn < 1e-4, dyn
+    assert rep.dynamics_residual < 1e-4 and rep.contact_residual < 1e-4
+    umax = m.upperEffortLimit[6:] * settings.torque_limit_fraction
+    assert np.all(np.abs(cmd.tau_ff) <= umax)
+    mu = settings.mu_ground / math.sqrt(2.0)
+    for i in range(4):
+        if cmd.stance[i]:
+            assert abs(F[i, 0]) <= mu * F[i, 2] + 1e-5 and abs(F[i, 1]) <= mu * F[i, 2] + 1e-5
+            assert F[i, 2] >= settings.foot_force_min_N - 1e-5
+            # Stance feet: J a + J̇ v = −k_d J v.
+            pin.forwardKinematics(m, d, q, v, rep.a)
+            acc = pin.getFrameClassicalAcceleration(m, d, m.getFrameId(FEET[i]), pin.LOCAL_WORLD_ALIGNED).linear
+            J = pin.computeFrameJacobian(m, d, q, m.getFrameId(FEET[i]), pin.LOCAL_WORLD_ALIGNED)[:3]
+            np.testing.assert_allclose(acc, -settings.contact_kd_per_s * (J @ v), atol=1e-4)
+        else:
+            assert np.abs(F[i]).max() < 1e-6  # swing: zero (box [0, 0], met to the QP tolerance)
+    # Met to the QP tolerance (eps_abs); the command itself is clipped to the limits exactly.
+    assert rep.friction_violation < 1e-5 and rep.torque_violation < 1e-5
+    np.testing.assert_allclose(cmd.tau_ff, rep.tau, atol=1e-5)
+
+
+@pytest.mark.parametrize("case", ["stand", "stand_wall", "trot"])
+def test_tracking_qp_meets_its_constraints(robot, q_balanced, make_mpc, make_tracker, cfg, case):
+    if case == "trot":
+        q0 = q_balanced
+        ref = make_reference(q0, mode="walking", base_velocity_mps=[0.1, 0, 0], ee_wrench=[0, 0, -10, 0, 0, 0])
+    elif case == "stand_wall":
+        q0 = robot.nominal_stand
+        ref = make_reference(q0, ee_wrench=[0, 30, -10, 0, 0, 0], support="sticking", **WALL)
+    else:
+        q0 = robot.nominal_stand
+        ref = make_reference(q0, ee_wrench=[-15, 0, -15, 0, 0, 0])
+    v0 = np.zeros(robot.nv)
+    v0[:3] = ref.base_velocity_mps
+    plan = _plan(make_mpc, ref, q0, v0)
+    trk = make_tracker()
+    trk.set_reference(ref)
+    trk.set_plan(plan)
+    rng = np.random.default_rng(5)
+    settings = cfg.tracker_settings(robot)
+    for t in (0.0, 0.012, 0.034, 0.078):
+        # Measured state: the plan at t plus noise.
+        k = int(t / plan.dt_s)
+        q = plan.q[k].copy()
+        q[7:] += rng.normal(0, 0.01, robot.nv - 6)
+        v = plan.v[k] + rng.normal(0, 0.05, robot.nv)
+        cmd = trk.update(t, q, v)
+        assert cmd.status == "optimal"
+        _check_qp(robot, trk, cmd, q, v, settings, support=WALL["support_frame"] if case == "stand_wall" else None)
+        assert cmd.q_des.shape == cmd.qd_des.shape == cmd.kp.shape == cmd.kd.shape == cmd.tau_ff.shape == (19,)
+        assert np.all(cmd.kp > 0) and np.all(cmd.kd > 0)
+    if case == "stand":
+        # Consistent with the plan: near the plan's quasi-static torques and contact forces.
+        cmd = trk.update(0.0, plan.q[0], plan.v[0])
+        np.testing.assert_allclose(cmd.tau_ff, plan.u[0], atol=1.0)
+        np.testing.assert_allclose(trk.last_qp.foot_forces, plan.foot_forces[0], atol=3.0)
+
+
+def test_torque_limits_hold_when_binding(robot, make_mpc, make_tracker, cfg):
+    """With a tight torque limit (30 % of the URDF effort) the QP still returns |τ| ≤ limit
+    (it trades acceleration tracking for it) and the dynamics stay exact."""
+    q0 = robot.nominal_stand
+    ref = make_reference(q0, ee_wrench=[0, 0, -20, 0, 0, 0])
+    plan = _plan(make_mpc, ref, q0, np.zeros(robot.nv))
+    trk = make_tracker(torque_limit_fraction=0.3)
+    trk.set_reference(ref)
+    trk.set_plan(plan)
+    q = q0.copy()
+    q[7:19] += 0.1  # large posture error → large feedback torques
+    cmd = trk.update(0.0, q, np.zeros(robot.nv))
+    settings = cfg.tracker_settings(robot)
+    settings.torque_limit_fraction = 0.3
+    umax = 0.3 * robot.model.upperEffortLimit[6:]
+    assert np.isclose(np.abs(cmd.tau_ff) / umax, 1.0, atol=1e-6).any()  # some limit is active
+    _check_qp(robot, trk, cmd, q, np.zeros(robot.nv), settings)
+
+
+def test_swing_trajectory_lifts_and_lands(robot, q_balanced, make_mpc, make_tracker, cfg):
+    """Trot swing: starts at the lift-off point, rises by swing_height_m, lands on the ground
+    with zero velocity after half a period, horizontal step within step_length_max_m."""
+    ref = make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0, 0])
+    v0 = np.zeros(robot.nv)
+    v0[0] = 0.1
+    plan = _plan(make_mpc, ref, q_balanced, v0)
+    trk = make_tracker()
+    trk.set_reference(ref)
+    trk.set_plan(plan)
+    cmd = trk.update(0.0, q_balanced, v0)
+    assert list(cmd.stance) == [True, False, False, True]  # FL+RR first
+    half = 0.5 * cfg.gait.trot_period_s
+    fr = 1
+    p0 = robot.frame_position(q_balanced, "FR_foot")
+    p, vel, _ = trk.swing_foot_target(fr, 0.0)
+    np.testing.assert_allclose(p, p0, atol=1e-12)
+    np.testing.assert_allclose(vel, 0.0, atol=1e-12)
+    apex, _, _ = trk.swing_foot_target(fr, 0.5 * half)
+    assert apex[2] == pytest.approx(0.5 * (p0[2] + robot.description.foot_radius_m) + cfg.gait.swing_height_m, abs=1e-9)
+    end, vend, aend = trk.swing_foot_target(fr, half - 1e-9)
+    assert end[2] == pytest.approx(robot.description.foot_radius_m, abs=1e-6)
+    np.testing.assert_allclose(vend, 0.0, atol=1e-5)
+    step = np.linalg.norm((end - p0)[:2])
+    assert 0.0 < step <= cfg.gait.step_length_max_m + 1e-12
+    assert end[0] > p0[0]  # steps forward, with the walk
+    with pytest.raises(ValueError, match="not in swing"):
+        trk.swing_foot_target(0, 0.0)  # FL is in stance
+
+
+def test_contact_schedule(cfg):
+    from ctcs import _core
+
+    stand = _core.mpc.GaitSchedule(_core.mpc.GaitKind.STAND, 0.5, 0.0)
+    assert all(list(stand.stance(t)) == [True] * 4 for t in np.linspace(0, 2, 17))
+    T = cfg.gait.trot_period_s
+    trot = _core.mpc.GaitSchedule(_core.mpc.GaitKind.TROT, T, 0.3)
+    assert list(trot.stance(0.3)) == [True, False, False, True]
+    assert list(trot.stance(0.3 + 0.49 * T)) == [True, False, False, True]
+    assert list(trot.stance(0.3 + 0.51 * T)) == [False, True, True, False]
+    assert list(trot.stance(0.3 + 1.01 * T)) == [True, False, False, True]
+
+
+def test_tracker_without_plan_and_bad_input(robot, make_tracker, make_mpc):
+    trk = make_tracker()
+    q0 = robot.nominal_stand
+    cmd = trk.update(0.0, q0, np.zeros(robot.nv))
+    assert cmd.status == "no_plan" and np.all(cmd.tau_ff == 0.0)
+    np.testing.assert_array_equal(cmd.q_des, q0[7:])
+    with pytest.raises(ValueError, match="NaN"):
+        trk.update(0.0, np.full(robot.nq, np.nan), np.zeros(robot.nv))
+    with pytest.raises(ValueError, match="expected nv = 25"):
+        trk.update(0.0, q0, np.zeros(3))
+    ref = make_reference(q0, support="sticking", **WALL)
+    ref.support.frame = "plate_middle"
+    with pytest.raises(ValueError, match="unknown support frame 'plate_middle'"):
+        trk.set_reference(ref)
+    from ctcs import _core
+
+    with pytest.raises(ValueError, match="malformed plan"):
+        trk.set_plan(_core.mpc.Plan())
