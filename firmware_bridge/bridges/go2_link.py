@@ -328,6 +328,20 @@ class Go2Link:
         self._send(data)
         return True
 
+    def send_encoded(self, data: bytes | bytearray | memoryview,
+                     now_s: float | None = None) -> bool:
+        """Forward the CDR bytes of a ``LowCmd_`` the caller has already decoded and checked
+        (CRC included) without re-encoding it; otherwise as :meth:`send_lowcmd`."""
+        now = self._clock() if now_s is None else now_s
+        with self._lock:
+            latched = self._check(now)
+            self._count["commands_blocked" if latched else "commands_sent"] += 1
+        if latched:
+            self._send_damping()
+            return False
+        self._send(bytes(data))
+        return True
+
     @property
     def counters(self) -> Go2LinkCounters:
         """Snapshot of the counters."""

@@ -10,7 +10,9 @@ Handlers (all return a JSON-able mapping; numpy arrays and scalars are converted
 Threads. ``select`` and ``task`` requests are queued (at most ``queue_size``; beyond
 that a query gets a ``busy`` error reply and a put a ``busy`` error on ``ack``) and
 served one at a time by the server's worker thread, so a long selection never blocks
-zenoh's threads. ``select``, ``task`` and ``status`` never run concurrently (one lock).
+zenoh's threads. ``select`` and ``task`` never run concurrently (one lock). ``status``
+does not take that lock, so status keeps flowing during a long selection: the status
+handler must be thread-safe (read a snapshot).
 ``estop`` does not wait for them: it runs at once on the zenoh thread that received the
 put, so it must be thread-safe and quick (set a flag).
 
@@ -249,7 +251,7 @@ class RemoteServer:
                 "errors": sum(self._errors.values()),
             }
         try:
-            return make_status(self.robot_id, seq, self._call(self._status), remote)
+            return make_status(self.robot_id, seq, self._status(), remote)
         except Exception as exc:
             _log.warning("status handler failed", exc_info=True)
             err = _handler_error(exc)

@@ -274,6 +274,16 @@ def build_parser() -> argparse.ArgumentParser:
     from ctcs.cli.demo_cmd import add_parser as add_demo_parser
 
     add_twin_parser(sub)
+
+    from ctcs.cli.bridge_cmd import add_parser as add_bridge_parser
+    from ctcs.cli.controller_cmd import add_parser as add_controller_parser
+    from ctcs.cli.remote_cmd import add_parser as add_remote_parser
+    from ctcs.cli.up_cmd import add_parser as add_up_parser
+
+    add_bridge_parser(sub)
+    add_controller_parser(sub)
+    add_up_parser(sub)
+    add_remote_parser(sub)
     add_bench_parser(sub)
     add_demo_parser(sub)
     return p

@@ -46,6 +46,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--can-channel", default=None, metavar="CH",
                    help="CAN channel: socketcan interface, virtual bus name or multicast group "
                    "(default: can0, nero, 239.74.163.2)")
+    p.add_argument("--can-port", type=int, default=None, metavar="PORT",
+                   help="UDP port of the udp_multicast bus (default 43113)")
+    p.add_argument("--start-on-command", action="store_true",
+                   help="hold the physics at q0 until the first valid LowCmd_ (state is still "
+                   "published), so a controller that takes seconds to start finds the robot up")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="NAME",
                      help="task preset paper/<mode>/<direction>/<magnitude>: support friction "
@@ -123,10 +128,11 @@ def run_twin_command(args: argparse.Namespace) -> int:
         q0 = robot.nominal_stand
     try:
         zcfg = ZenohConfig(listen_endpoints=(args.zenoh_endpoint,))
-        ccfg = CanConfig(interface=args.can_interface, channel=args.can_channel)
+        can_extra = {} if args.can_port is None else {"udp_port": args.can_port}
+        ccfg = CanConfig(interface=args.can_interface, channel=args.can_channel, **can_extra)
     except (ZenohConfigError, CanConfigError) as e:
         raise TwinCliError(str(e)) from None
-    cfg = TwinProcessConfig(zenoh=zcfg, can=ccfg)
+    cfg = TwinProcessConfig(zenoh=zcfg, can=ccfg, start_on_command=args.start_on_command)
     try:
         proc = TwinProcess(cfg, robot=robot, task=task, q0=q0)
     except zenoh.ZError as e:

@@ -14,6 +14,15 @@
   the wrench applied TO the end effector, world axes; optional
   ``"schema": "ctcs.twin.load/1"``); anything else is rejected and counted
   (``load_rejected``). :meth:`TwinProcess.set_ee_load` does the same locally.
+* ``ctcs/twin/place`` (subscribed, twin only — the robot has no such key):
+  ``{"q": [nq numbers]}`` (Pinocchio configuration [m, xyzw, rad]; optional
+  ``"schema": "ctcs.twin.place/1"``): at the next step boundary the robot is put at ``q``
+  with zero velocity. It stands in for the approach walk to a selected stance, which the
+  controller does not perform (docs/protocols.md §7); refused payloads count in
+  ``place_rejected``. :meth:`TwinProcess.place` does the same locally.
+* ``start_on_command``: the physics stay frozen at q0 (state and feedback are still
+  published, simulated time runs) until the first valid ``LowCmd_`` arrives, so a stack
+  whose controller takes seconds to start finds the robot standing.
 
 One physics step k → k+1 (2 ms) at the boundary t_k = k·dt:
 
@@ -87,12 +96,15 @@ log = logging.getLogger(__name__)
 __all__ = [
     "LOAD_KEY",
     "LOAD_SCHEMA",
+    "PLACE_KEY",
+    "PLACE_SCHEMA",
     "LoadPayloadError",
     "TwinCounters",
     "TwinProcess",
     "TwinProcessConfig",
     "TwinRunReport",
     "parse_load",
+    "parse_place",
     "support_friction_for",
 ]
 
@@ -102,6 +114,10 @@ LOAD_KEY = "ctcs/twin/load"
 LOAD_SCHEMA = "ctcs.twin.load/1"
 #: Largest load payload accepted [bytes].
 MAX_LOAD_PAYLOAD_BYTES = 4096
+#: Zenoh key of the twin-only placement (put, JSON).
+PLACE_KEY = "ctcs/twin/place"
+#: Version of the placement payload (``schema`` optional; absent means this one).
+PLACE_SCHEMA = "ctcs.twin.place/1"
 
 
 class LoadPayloadError(ValueError):
@@ -118,6 +134,61 @@ def _unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
         if k in out:
             raise LoadPayloadError(f"duplicate key {k[:40]!r}")
         out[k] = v
+    return out
+
+
+def _parse_json_object(payload: bytes | bytearray | memoryview | None,
+                       keys: set[str], schema_expected: str) -> dict[str, Any]:
+    """A JSON object with only ``keys`` (+ optional ``schema`` == ``schema_expected``)."""
+    if payload is None or len(payload) == 0:
+        raise LoadPayloadError("empty payload")
+    if len(payload) > MAX_LOAD_PAYLOAD_BYTES:
+        raise LoadPayloadError(f"payload of {len(payload)} bytes exceeds {MAX_LOAD_PAYLOAD_BYTES}")
+    try:
+        doc = json.loads(bytes(payload).decode("utf-8"), parse_constant=_reject_constant,
+                         object_pairs_hook=_unique)
+    except LoadPayloadError:
+        raise
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise LoadPayloadError(f"not UTF-8 JSON: {str(exc)[:200]}") from None
+    if not isinstance(doc, dict):
+        raise LoadPayloadError(f"expected a JSON object, got {type(doc).__name__}")
+    unknown = sorted(set(doc) - keys - {"schema"})
+    if unknown:
+        raise LoadPayloadError(f"unknown key(s) {unknown}")
+    schema = doc.get("schema", schema_expected)
+    if schema != schema_expected:
+        raise LoadPayloadError(
+            f"schema {str(schema)[:80]!r} not supported (expected {schema_expected!r})")
+    return doc
+
+
+def parse_place(payload: bytes | bytearray | memoryview | None, nq: int) -> np.ndarray:
+    """The configuration (nq,) of a placement document ``{"q": [nq numbers]}`` (optional
+    ``"schema": "ctcs.twin.place/1"``; finite numbers; unit base quaternion within 1e-3,
+    renormalised).
+
+    Raises:
+        LoadPayloadError: as :func:`parse_load`, or ``q`` missing / not nq finite numbers /
+            a non-unit quaternion.
+    """
+    doc = _parse_json_object(payload, {"q"}, PLACE_SCHEMA)
+    if "q" not in doc:
+        raise LoadPayloadError("missing 'q'")
+    q = doc["q"]
+    if (not isinstance(q, list) or len(q) != nq
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in q)):
+        raise LoadPayloadError(f"q: expected a list of {nq} numbers")
+    try:
+        out = np.array([float(x) for x in q])
+    except OverflowError:
+        raise LoadPayloadError("q: number out of range") from None
+    if not np.all(np.isfinite(out)):
+        raise LoadPayloadError("q: non-finite number")
+    n = float(np.linalg.norm(out[3:7]))
+    if abs(n - 1.0) > 1e-3:
+        raise LoadPayloadError(f"q: base quaternion (x, y, z, w) has norm {n:.6g}, expected 1")
+    out[3:7] /= n
     return out
 
 
@@ -179,7 +250,8 @@ class TwinProcessConfig:
     support_friction: None picks it from the task (:func:`support_friction_for`);
     lowstate_period_steps: publish ``LowState_`` every this many physics steps (1: 500 Hz);
     max_lag_s: real-time mode re-anchors its clock when this far behind [s];
-    lowcmd_key, lowstate_key, load_key: zenoh keys; go2, nero: firmware parameters;
+    lowcmd_key, lowstate_key, load_key, place_key: zenoh keys; start_on_command: freeze
+    the physics at q0 until the first valid ``LowCmd_``; go2, nero: firmware parameters;
     nero_emulator: CAN rates and tolerance (None: defaults, joint limits from the URDF).
     """
 
@@ -191,6 +263,8 @@ class TwinProcessConfig:
     lowcmd_key: str = LOWCMD_KEY
     lowstate_key: str = LOWSTATE_KEY
     load_key: str = LOAD_KEY
+    place_key: str = PLACE_KEY
+    start_on_command: bool = False
     go2: Go2FirmwareParams = field(default_factory=Go2FirmwareParams)
     nero: NeroServoParams = field(default_factory=NeroServoParams)
     nero_emulator: NeroEmulatorConfig | None = None
@@ -204,7 +278,9 @@ class TwinProcessConfig:
                              f"got {self.lowstate_period_steps!r}")
         if not (math.isfinite(self.max_lag_s) and self.max_lag_s > 0):
             raise ValueError(f"max_lag_s must be > 0, got {self.max_lag_s}")
-        for name in ("lowcmd_key", "lowstate_key", "load_key"):
+        if type(self.start_on_command) is not bool:
+            raise ValueError(f"start_on_command must be a bool, got {self.start_on_command!r}")
+        for name in ("lowcmd_key", "lowstate_key", "load_key", "place_key"):
             key = getattr(self, name)
             if not isinstance(key, str) or not key or any(c in key for c in "*$?#"):
                 raise ValueError(f"{name} must be a zenoh key without wildcards, got {key!r}")
@@ -248,6 +324,9 @@ class TwinCounters:
     nero_ignored: int = 0
     load_updates: int = 0
     load_rejected: int = 0
+    place_updates: int = 0
+    place_rejected: int = 0
+    frozen_steps: int = 0
     callback_errors: int = 0
 
     def as_dict(self) -> dict[str, Any]:
@@ -336,6 +415,8 @@ class TwinProcess:
         self._lock = threading.Lock()
         self._pending_cmd: Go2MotorCommand | None = None
         self._pending_load: np.ndarray | None = None
+        self._pending_place: np.ndarray | None = None
+        self._frozen_steps = 0
         self._count: Counter[str] = Counter()     # written by zenoh callbacks, under _lock
         self._rejected: Counter[str] = Counter()  # idem
         # written by the stepping thread only
@@ -352,6 +433,8 @@ class TwinProcess:
             self._subscribers.append(BytesSubscriber(self._session, cfg.lowcmd_key,
                                                      self._on_lowcmd))
             self._subscribers.append(BytesSubscriber(self._session, cfg.load_key, self._on_load))
+            self._subscribers.append(BytesSubscriber(self._session, cfg.place_key,
+                                                     self._on_place))
             self._port = CanPort.open(cfg.can)
         except BaseException:
             self.close()
@@ -405,7 +488,26 @@ class TwinProcess:
             self._pending_load = wrench
             self._count["load_updates"] += 1
 
+    def _on_place(self, payload: bytes) -> None:
+        try:
+            q = parse_place(payload, self.robot.nq)
+        except LoadPayloadError as exc:
+            with self._lock:
+                self._count["place_rejected"] += 1
+            log.warning("place payload rejected: %s", exc)
+            return
+        with self._lock:
+            self._pending_place = q
+            self._count["place_updates"] += 1
+
     # ------------------------------------------------------------------ inputs and state
+    def place(self, q: Sequence[float] | np.ndarray) -> None:
+        """Put the robot at configuration q (nq,) [m, xyzw, rad] with zero velocity at the
+        next step boundary (twin only). Raises ValueError on a bad q."""
+        q_ok = self._check_q0(np.asarray(q, dtype=float))
+        with self._lock:
+            self._pending_place = q_ok
+
     def set_ee_load(self, wrench_world: Sequence[float] | np.ndarray) -> None:
         """Set the wrench (6,) [N, N·m] applied TO the end effector (world axes, at the ee
         origin); it takes effect at the next step boundary. Raises ValueError if not 6
@@ -464,6 +566,8 @@ class TwinProcess:
             can_foreign=e.foreign,
             nero_ignored=e.ignored_disabled + e.ignored_estop + e.ignored_mode,
             load_updates=c.get("load_updates", 0), load_rejected=c.get("load_rejected", 0),
+            place_updates=c.get("place_updates", 0), place_rejected=c.get("place_rejected", 0),
+            frozen_steps=self._frozen_steps,
             callback_errors=sum(s.callback_errors for s in self._subscribers),
         )
 
@@ -483,6 +587,12 @@ class TwinProcess:
             with self._lock:
                 cmd, self._pending_cmd = self._pending_cmd, None
                 load, self._pending_load = self._pending_load, None
+                place, self._pending_place = self._pending_place, None
+            if place is not None:
+                self.twin.set_pin_state(d, place)
+                self.nero.q_ref = None  # the arm's slewed reference restarts where it now is
+                mujoco.mj_forward(m, d)
+                log.info("twin placed at base %s", np.round(place[:3], 4).tolist())
             if cmd is not None:
                 self._cmd, self._cmd_step = cmd, self._k
             if load is not None:
@@ -500,10 +610,14 @@ class TwinProcess:
                 self._damping_steps += 1
             self._commanded = not damping
             # 4. firmware laws on x_k, then x_k -> x_{k+1}
-            self.go2.apply(None if damping else self._cmd, d)
-            self.nero.apply(d, self.dt_s)
-            mujoco.mj_step2(m, d)
-            mujoco.mj_step1(m, d)
+            frozen = self.config.start_on_command and self._cmd is None
+            if frozen:
+                self._frozen_steps += 1
+            else:
+                self.go2.apply(None if damping else self._cmd, d)
+                self.nero.apply(d, self.dt_s)
+                mujoco.mj_step2(m, d)
+                mujoco.mj_step1(m, d)
             self._k += 1
             # 5. outputs at t_{k+1}
             t = self._k * self.dt_s

@@ -1,0 +1,688 @@
+"""``ctcs controller``: the onboard process (docs/protocols.md §7).
+
+:class:`OnboardProcess` runs the controller (real-time mode) against the bridges and
+serves the remote API under ``ctcs/<robot>/``:
+
+* inputs: ``ctcs/<robot>/go2/lowstate`` (``LowState_`` relayed by ``ctcs bridge go2``),
+  ``ctcs/<robot>/nero/state`` (relayed by ``ctcs bridge nero``), the bridges' status;
+* outputs: ``ctcs/<robot>/go2/lowcmd`` (legs, every control tick), ``ctcs/<robot>/nero/cmd``
+  (arm targets every ``arm_command_period_s``; enable / estop);
+* remote API (:class:`firmware_bridge.remote.RemoteServer`): ``select`` (query: task →
+  selection result), ``task`` (put: reselection, then the controller switches to the new
+  reference without stopping; the ack carries the outcome), ``estop``, ``status``
+  (published every ``status_period_s``, 20 Hz).
+
+Threads: the control loop (one thread, 500 Hz, paced to the wall clock); the status
+publisher; the remote server's worker (select/task requests, one at a time); zenoh's
+callback threads (latest state, estop flag). Selection runs in a child process
+(:class:`~ctcs.onboard.selection_worker.SelectionWorker`), so it never holds the control
+loop's GIL. The controller's MPC solves on its own worker thread (``Controller`` real-time).
+
+Modes (status ``mode``): ``starting`` (no state yet) → ``standing`` (holding the start
+configuration, no support) → ``placing`` (twin only: the twin is put at the selected
+stance) → ``tracking`` (the selected support and task); ``estop`` (latched until restart:
+damping to the legs, 0x150 stop to the arm) and ``watchdog`` (relayed state older than
+``state_timeout_s``: damping; latched until the next accepted ``task`` put once state is
+fresh again).
+
+Time base: the controller's clock is the Go2's ``tick`` [ms] of the newest state (the
+twin's simulated time), so the MPC and the physics agree even when the twin runs slower
+than real time; the watchdogs use the wall clock.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ctcs.onboard.config import OnboardConfig
+from ctcs.onboard.estimator import LegOdometry
+from ctcs.onboard.selection_worker import SelectionFailed, SelectionTimeout, SelectionWorker
+from firmware_bridge.bridges.go2_link import Go2Link
+from firmware_bridge.bridges.relay import RelayPayloadError, encode_relay, float_list, parse_relay, relay_keys
+from firmware_bridge.codecs.errors import CodecError
+from firmware_bridge.codecs.unitree_go import LowState_, decode_lowstate, encode_lowcmd, make_lowcmd
+from firmware_bridge.remote import RemoteServer
+from firmware_bridge.remote.messages import RemoteError
+from firmware_bridge.transports.zenoh_transport import BytesPublisher, BytesSubscriber, open_session
+
+__all__ = ["OnboardProcess", "TWIN_LOAD_KEY", "TWIN_PLACE_KEY"]
+
+log = logging.getLogger(__name__)
+
+#: Twin-only keys (``ctcs twin``): the end-effector load and the placement.
+TWIN_LOAD_KEY = "ctcs/twin/load"
+TWIN_PLACE_KEY = "ctcs/twin/place"
+
+_MODES = ("starting", "standing", "placing", "tracking", "estop", "watchdog")
+
+
+def _finite_or_none(x: Any) -> Any:
+    """A JSON-safe copy: non-finite floats become None, numpy values plain Python."""
+    if isinstance(x, dict):
+        return {str(k): _finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite_or_none(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.ndarray):
+        return _finite_or_none(x.tolist())
+    return x
+
+
+@dataclass
+class _Go2Sample:
+    msg: LowState_
+    stamp_s: float   # wall clock of receipt [s]
+
+
+@dataclass
+class _NeroSample:
+    q_rad: list[float]
+    dq_rad_s: list[float] | None
+    stamp_s: float   # wall clock of receipt [s]
+    estop: bool | None
+
+
+@dataclass
+class _Switch:
+    """A new task and its selection, handed from the task handler to the control loop."""
+
+    seq: int
+    task: Any
+    result: dict[str, Any]
+    received_s: float
+    done: threading.Event
+    controller: Any = None
+    reference: Any = None
+    applied_s: float | None = None
+    error: str | None = None
+
+
+class OnboardProcess:
+    """The onboard controller process (see the module docstring).
+
+    Args:
+        config: configs/onboard.yaml.
+        robot_id: the ``<robot>`` key chunk (default: the config's).
+        zenoh_endpoint: the stack endpoint to connect to (default: the config's).
+        twin: use the twin-only keys (placement at the selected stance, the task's load).
+        q_start: configuration (nq,) the robot starts at (default: the nominal stand).
+    """
+
+    def __init__(self, config: OnboardConfig, *, robot_id: str | None = None,
+                 zenoh_endpoint: str | None = None, twin: bool = False,
+                 q_start: np.ndarray | None = None) -> None:
+        from ctcs.control import default_controller_config
+        from ctcs.model import load_robot
+        from ctcs.scene import load_scene
+
+        self.config = config
+        self.settings = config.controller
+        self.robot_id = robot_id or config.robot_id
+        self.twin = twin
+        self.robot = load_robot()
+        self.scene = load_scene()
+        self.ctrl_config = default_controller_config()
+        self.control_period_s = float(self.ctrl_config.loop.control_period_s)
+        self.q_start = (self.robot.nominal_stand.copy() if q_start is None
+                        else self.robot.check_q(q_start).copy())
+        self.estimator = LegOdometry(self.robot, self.settings.stance_force_min_N)
+        self.keys = relay_keys(self.robot_id)
+        order = self.robot.joint_order
+        self._leg_idx = order.leg_indices
+        self._arm_idx = order.arm_indices
+        self._wire_from_tree = order.wire_from_tree
+        self._leg_q_idx = np.array([self.robot.q_index(n) for n in order.leg_tree])
+        self._damping = encode_lowcmd(
+            Go2Link.damping_command(config.go2_bridge["damping_kd_Nms_per_rad"]))
+
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._go2: _Go2Sample | None = None
+        self._nero: _NeroSample | None = None
+        self._bridge_status: dict[str, dict[str, Any]] = {}
+        self._count: Counter[str] = Counter()
+        self._estop = False
+        self._estop_reason: str | None = None
+        self._estop_sent = 0.0
+        self._mode = "starting"
+        self._watchdog_reason: str | None = None
+        self._watchdog_trips = 0
+        self._pending: _Switch | None = None
+        self._task_seq = 0
+        self._active: dict[str, Any] | None = None      # the accepted task + selection
+        self._reselections: list[float] = []
+        self._snapshot: dict[str, Any] = {}
+        self._q_est: np.ndarray | None = None
+        self._controller: Any = None
+        self._reference: Any = None
+        self._placing: tuple[_Switch, np.ndarray, float] | None = None
+        self._t0_tick_ms: int | None = None
+        self._last_arm_s = -math.inf
+        self._loop = {"ticks": 0, "late_ticks": 0, "max_tick_s": 0.0}
+
+        self._start_controller()   # before any state arrives: the first tick stays cheap
+        self.selector = SelectionWorker(warmup=True)
+        self.session = open_session(config.zenoh_config(zenoh_endpoint))
+        self._entities: list[Any] = []
+        try:
+            self._lowcmd_pub = BytesPublisher(self.session, self.keys.go2_lowcmd)
+            self._nero_pub = BytesPublisher(self.session, self.keys.nero_cmd)
+            self._go2_ctl_pub = BytesPublisher(self.session, self.keys.go2_ctl)
+            self._entities += [self._lowcmd_pub, self._nero_pub, self._go2_ctl_pub]
+            if twin:
+                self._load_pub = BytesPublisher(self.session, TWIN_LOAD_KEY)
+                self._place_pub = BytesPublisher(self.session, TWIN_PLACE_KEY)
+                self._entities += [self._load_pub, self._place_pub]
+            self._entities.append(BytesSubscriber(self.session, self.keys.go2_lowstate,
+                                                  self._on_lowstate))
+            self._entities.append(BytesSubscriber(self.session, self.keys.nero_state,
+                                                  self._on_nero_state))
+            for key, name in ((self.keys.go2_status, "go2"), (self.keys.nero_status, "nero")):
+                self._entities.append(BytesSubscriber(
+                    self.session, key, lambda p, n=name: self._on_bridge_status(n, p)))
+            self.server = RemoteServer(self.session, self.robot_id, select=self._handle_select,
+                                       task=self._handle_task, estop=self._handle_estop,
+                                       status=self._handle_status,
+                                       queue_size=self.settings.remote_queue_size)
+        except BaseException:
+            self.close()
+            raise
+        self._threads: list[threading.Thread] = []
+
+    # ------------------------------------------------------------------ zenoh inputs
+    def _on_lowstate(self, payload: bytes) -> None:
+        try:
+            msg = decode_lowstate(payload)
+        except CodecError:
+            with self._lock:
+                self._count["lowstate_dropped"] += 1
+            return
+        with self._lock:
+            self._go2 = _Go2Sample(msg, time.monotonic())
+            self._count["lowstate_received"] += 1
+
+    def _on_nero_state(self, payload: bytes) -> None:
+        try:
+            doc = parse_relay(payload, ("nero_state",))
+            q = float_list(doc, "q_rad", 7)
+            dq = None if doc.get("dq_rad_s") is None else float_list(doc, "dq_rad_s", 7)
+        except RelayPayloadError:
+            with self._lock:
+                self._count["nero_state_dropped"] += 1
+            return
+        estop = doc.get("estop")
+        with self._lock:
+            self._nero = _NeroSample(q, dq, time.monotonic(),
+                                     estop if isinstance(estop, bool) else None)
+            self._count["nero_state_received"] += 1
+
+    def _on_bridge_status(self, name: str, payload: bytes) -> None:
+        try:
+            doc = parse_relay(payload, ("bridge_status",))
+        except RelayPayloadError:
+            return
+        doc.pop("schema", None)
+        doc.pop("kind", None)
+        doc["received_s"] = time.monotonic()
+        with self._lock:
+            self._bridge_status[name] = doc
+
+    # ------------------------------------------------------------------ remote handlers
+    def _task_spec(self, task_doc: dict[str, Any]) -> Any:
+        from ctcs.task import TaskSpec
+
+        task = TaskSpec.from_dict(task_doc)   # TaskError (ValueError) -> "rejected"
+        task.check_scene(self.scene)
+        return task
+
+    def _select(self, task: Any) -> Any:
+        sel = self.settings.selection
+        try:
+            return self.selector.select(task.to_dict(), method=sel.method,
+                                        candidates_per_surface=sel.candidates_per_surface,
+                                        seed=sel.seed, timeout_s=sel.timeout_s)
+        except SelectionTimeout as e:
+            raise RemoteError(str(e), code="selection_timeout") from None
+        except SelectionFailed as e:
+            raise RemoteError(str(e), code="selection_failed") from None
+
+    def _handle_select(self, task_doc: dict[str, Any]) -> dict[str, Any]:
+        task = self._task_spec(task_doc)
+        out = self._select(task)
+        with self._lock:
+            self._count["select_queries"] += 1
+        result = _finite_or_none(out.result)
+        result["selection_s"] = round(out.wall_s, 6)
+        return result
+
+    def _handle_task(self, task_doc: dict[str, Any]) -> dict[str, Any]:
+        received = time.monotonic()
+        with self._lock:
+            if self._estop:
+                raise RemoteError("e-stop latched: restart `ctcs controller` to resume",
+                                  code="estop_latched")
+            q_now = None if self._q_est is None else self._q_est.copy()
+        task = self._task_spec(task_doc)
+        if task.q0 is None and q_now is not None:
+            task = task.with_(q0=q_now)   # acquisition cost from where the robot is
+        out = self._select(task)
+        result = _finite_or_none(out.result)
+        if result.get("status") != "selected" or result.get("candidate", {}).get("q") is None:
+            raise RemoteError(f"no certified selection ({result.get('status')}); "
+                              "the previous task stays in force", code="not_selected")
+        try:
+            ctrl, ref = self._build_controller(task, result)
+        except ValueError as e:
+            raise RemoteError(f"reference: {e}", code="rejected") from None
+        with self._lock:
+            self._task_seq += 1
+            switch = _Switch(self._task_seq, task, result, received, threading.Event(),
+                             controller=ctrl, reference=ref)
+            self._pending = switch
+        if not switch.done.wait(self.settings.apply_timeout_s):
+            with self._lock:
+                taken = self._pending is not switch
+                if not taken:
+                    self._pending = None
+            if not taken:
+                switch.controller.close()
+                raise RemoteError("the control loop did not take the new reference in time",
+                                  code="apply_timeout")
+            switch.done.wait(self.settings.place_timeout_s + 1.0)  # taken: placing
+        if switch.error is not None:
+            if switch.controller is not None:   # never swapped in
+                switch.controller.close()
+            raise RemoteError(switch.error, code="apply_failed")
+        if not switch.done.is_set():
+            raise RemoteError("the new reference was taken but not confirmed in time",
+                              code="apply_timeout")
+        assert switch.applied_s is not None
+        reselection_s = switch.applied_s - received
+        with self._lock:
+            self._reselections.append(reselection_s)
+        return {"task_seq": switch.seq, "surface": result["surface"],
+                "objective": result["objective"], "selection_s": round(out.wall_s, 6),
+                "reselection_s": round(reselection_s, 6), "mode": self.mode}
+
+    def _handle_estop(self) -> dict[str, Any]:
+        with self._lock:
+            first = not self._estop
+            self._estop = True
+            self._estop_reason = self._estop_reason or "remote"
+        if first:
+            log.warning("e-stop requested over ctcs/%s/estop", self.robot_id)
+        self._send_estop()
+        return {"estop": True, "latched": True}
+
+    def _handle_status(self) -> dict[str, Any]:
+        now = time.monotonic()
+        with self._lock:
+            snap = dict(self._snapshot)
+            go2, nero = self._go2, self._nero
+            bridges = {k: dict(v) for k, v in self._bridge_status.items()}
+            counts = dict(self._count)
+            active = self._active
+            resel = list(self._reselections[-20:])
+            estop, reason = self._estop, self._estop_reason
+            mode, wd_reason, wd_trips = self._mode, self._watchdog_reason, self._watchdog_trips
+            loop = dict(self._loop)
+        for b in bridges.values():
+            b["status_age_s"] = round(now - b.pop("received_s"), 6)
+        go2_age = None if go2 is None else now - go2.stamp_s
+        nero_age = None if nero is None else now - nero.stamp_s
+        timeout = self.settings.state_timeout_s
+        fresh = (go2_age is not None and go2_age < timeout
+                 and nero_age is not None and nero_age < timeout)
+        doc: dict[str, Any] = {
+            "mode": mode,
+            "robot": self.robot_id,
+            "twin": self.twin,
+            "task_seq": None if active is None else active["seq"],
+            "surface": None if active is None else active["surface"],
+            "task": None if active is None else active["task"],
+            "selection": None if active is None else active["selection"],
+            "reselection_s": {"last": resel[-1] if resel else None, "count": len(resel)},
+            "estop": {"active": estop, "reason": reason},
+            "watchdog": {
+                "tripped": mode == "watchdog", "reason": wd_reason, "trips": wd_trips,
+                "state_fresh": fresh,
+                "go2_state_age_s": None if go2_age is None else round(go2_age, 6),
+                "nero_state_age_s": None if nero_age is None else round(nero_age, 6),
+                "bridges": bridges,
+            },
+            "loop": loop,
+            "counters": counts,
+            **snap,
+        }
+        return _finite_or_none(doc)
+
+    # ------------------------------------------------------------------ outputs
+    def _send_estop(self) -> None:
+        self._lowcmd_pub.put(self._damping)
+        self._nero_pub.put(encode_relay("estop"))
+
+    def _send_command(self, cmd: Any, now: float) -> None:
+        q = np.asarray(cmd.q_des)
+        dq = np.asarray(cmd.qd_des)
+        kp = np.asarray(cmd.kp)
+        kd = np.asarray(cmd.kd)
+        tau = np.asarray(cmd.tau_ff)
+        legs = self._leg_idx
+        w = self._wire_from_tree
+
+        def wire(x: np.ndarray) -> list[float]:
+            return x[legs][w].tolist()
+
+        msg = make_lowcmd(wire(q), wire(dq), wire(kp), wire(kd), wire(tau))
+        self._lowcmd_pub.put(encode_lowcmd(msg))
+        if now - self._last_arm_s >= self.settings.arm_command_period_s - 1e-9:
+            self._last_arm_s = now
+            self._nero_pub.put(encode_relay("targets", q_rad=q[self._arm_idx].tolist()))
+
+    # ------------------------------------------------------------------ control loop
+    @property
+    def mode(self) -> str:
+        with self._lock:
+            return self._mode
+
+    def _set_mode(self, mode: str) -> None:
+        assert mode in _MODES
+        with self._lock:
+            if self._mode != mode:
+                log.info("mode %s -> %s", self._mode, mode)
+            self._mode = mode
+
+    def _stand_reference(self) -> Any:
+        from ctcs.control import make_reference
+
+        return make_reference(self.q_start, mode="sticking", support="none",
+                              config=self.ctrl_config, robot=self.robot)
+
+    def _start_controller(self) -> None:
+        from ctcs.control import Controller
+
+        self._reference = self._stand_reference()
+        self._controller = Controller(self._reference, mode="realtime", config=self.ctrl_config,
+                                      robot=self.robot, ground_mu=self.scene.ground_mu)
+
+    def _tracking_errors(self, q: np.ndarray, cmd: Any) -> dict[str, Any]:
+        ref = self._reference
+        q_ref = np.asarray(ref.q_ref)
+        ee = self.robot.frame_position(q, "ee")
+        joints_err = (q[7:] - q_ref[7:])
+        st = self._controller.stats
+        times = np.array(st.solve_times_s[-200:]) if st.solve_times_s else np.zeros(0)
+        return {
+            "tracking": {
+                "base_height_m": float(q[2]),
+                "base_position_error_m": float(np.linalg.norm(q[:3] - q_ref[:3])),
+                "joint_rms_error_rad": float(np.sqrt(np.mean(joints_err ** 2))),
+                "ee_position_error_m": float(np.linalg.norm(ee - np.asarray(ref.ee_position_m))),
+                "stance": self.estimator.stance.tolist(),
+                "command_status": str(cmd.status),
+            },
+            "solve": {
+                "solves": st.solves, "deadline_misses": st.deadline_misses,
+                "failures": st.failures, "replans_skipped": st.replans_skipped,
+                "last_s": float(times[-1]) if len(times) else None,
+                "mean_s": float(times.mean()) if len(times) else None,
+                "p99_s": float(np.quantile(times, 0.99)) if len(times) else None,
+                "last_plan_status": st.last_plan_status,
+            },
+        }
+
+    def _build_controller(self, task: Any, result: dict[str, Any]) -> tuple[Any, Any]:
+        """A new (controller, reference) for a selection (runs on the task handler's thread:
+        a fresh controller never hands a plan made for the previous reference to the
+        tracker)."""
+        from ctcs.control import Controller, reference_from_task
+
+        q_c = np.asarray(result["candidate"]["q"], dtype=float)
+        surface = self.scene.surface(result["surface"])
+        ref = reference_from_task(task, q_c, surface, t_ref_s=self._t_now_s,
+                                  config=self.ctrl_config, robot=self.robot)
+        ctrl = Controller(ref, mode="realtime", config=self.ctrl_config, robot=self.robot,
+                          ground_mu=self.scene.ground_mu)
+        return ctrl, ref
+
+    def _apply_switch(self, sw: _Switch, now: float) -> None:
+        """Swap in the switch's controller; with the twin, place it at the new stance."""
+        old = self._controller
+        self._controller, self._reference = sw.controller, sw.reference
+        sw.controller = None
+        if old is not None:
+            old.close()
+        q_c = np.asarray(sw.result["candidate"]["q"], dtype=float)
+        if self.twin:
+            self._load_pub.put(encode_relay_twin_load(sw.task.ee_wrench))
+            self._place_pub.put(encode_place(q_c))
+            self._placing = (sw, q_c, now + self.settings.place_timeout_s)
+            self._set_mode("placing")
+        else:
+            self._finish_switch(sw, now)
+
+    def _finish_switch(self, sw: _Switch, now: float) -> None:
+        sel = sw.result
+        task_doc = sw.task.to_dict()
+        task_doc.pop("q0", None)
+        with self._lock:
+            self._active = {
+                "seq": sw.seq, "surface": sel["surface"], "task": task_doc,
+                "selection": {k: sel.get(k) for k in ("status", "method", "objective",
+                                                      "capabilities", "timings_s", "counts")}
+                | {"candidates_per_surface": self.settings.selection.candidates_per_surface,
+                   "seed": self.settings.selection.seed},
+            }
+            self._mode = "tracking"
+        sw.applied_s = now
+        sw.done.set()
+        log.info("task %d: tracking %s (%.3f s after the put)", sw.seq, sel["surface"],
+                 now - sw.received_s)
+
+    @property
+    def _t_now_s(self) -> float:
+        with self._lock:
+            go2 = self._go2
+        if go2 is None or self._t0_tick_ms is None:
+            return 0.0
+        return (int(go2.msg.tick) - self._t0_tick_ms) / 1000.0
+
+    def _tick(self, now: float, tick_index: int) -> None:
+        with self._lock:
+            go2, nero = self._go2, self._nero
+            estop = self._estop
+            mode = self._mode
+            pending, self._pending = self._pending, None
+        timeout = self.settings.state_timeout_s
+        fresh = (go2 is not None and nero is not None
+                 and now - go2.stamp_s < timeout and now - nero.stamp_s < timeout)
+        if pending is not None and (estop or mode in ("starting", "estop")):
+            pending.error = "e-stop latched" if estop else "no state from the bridges yet"
+            pending.done.set()
+            pending = None
+        if estop:
+            self._set_mode("estop")
+            if now - self._estop_sent >= 0.1:  # keep the damping and the arm stop in force
+                self._estop_sent = now
+                self._send_estop()
+            return
+        if mode == "starting":
+            if not fresh:
+                return
+            self._t0_tick_ms = int(go2.msg.tick)
+            self.estimator.anchor(self.q_start)
+            self._nero_pub.put(encode_relay("enable"))
+            self._set_mode("standing")
+            mode = "standing"
+        if mode == "watchdog":
+            if pending is not None and fresh:   # an operator's new task re-arms
+                self._go2_ctl_pub.put(encode_relay("rearm"))
+                self._nero_pub.put(encode_relay("rearm"))
+                self._nero_pub.put(encode_relay("enable"))
+                self.estimator.anchor(self._q_est if self._q_est is not None else self.q_start)
+                with self._lock:
+                    self._watchdog_reason = None
+                self._set_mode("tracking" if self._active is not None else "standing")
+                mode = self.mode
+            else:
+                if pending is not None:
+                    pending.error = "watchdog: state is not fresh"
+                    pending.done.set()
+                self._lowcmd_pub.put(self._damping)
+                return
+        if not fresh:
+            ages = ("none" if go2 is None else f"{now - go2.stamp_s:.3f} s",
+                    "none" if nero is None else f"{now - nero.stamp_s:.3f} s")
+            reason = f"stale state: go2 {ages[0]}, nero {ages[1]} (limit {timeout:g} s)"
+            with self._lock:
+                self._watchdog_reason = reason
+                self._watchdog_trips += 1
+            log.warning("watchdog: %s: damping", reason)
+            self._set_mode("watchdog")
+            self._lowcmd_pub.put(self._damping)
+            if self._placing is not None:
+                sw = self._placing[0]
+                sw.error = "watchdog tripped while placing"
+                sw.done.set()
+                self._placing = None
+            return
+        assert go2 is not None and nero is not None
+        if self._placing is not None:
+            sw, q_c, deadline = self._placing
+            legs = np.array([go2.msg.motor_state[k].q for k in range(12)])
+            legs_tree = legs[self.robot.joint_order.tree_from_wire]
+            err = float(np.max(np.abs(legs_tree - q_c[self._leg_q_idx])))
+            if err > self.settings.place_tolerance_rad and now < deadline:
+                return  # the firmware holds the last command meanwhile
+            self.estimator.anchor(q_c)
+            self._placing = None
+            self._finish_switch(sw, now)
+        elif pending is not None:
+            self._apply_switch(pending, now)
+            if self._placing is not None:
+                return
+        q, v = self.estimator.update(go2.msg, nero.q_rad, nero.dq_rad_s)
+        t_s = (int(go2.msg.tick) - (self._t0_tick_ms or 0)) / 1000.0
+        cmd = self._controller.step(t_s, q, v)
+        self._send_command(cmd, now)
+        with self._lock:
+            self._q_est = q
+        if tick_index % max(1, int(round(self.settings.status_period_s / self.control_period_s))) == 0:
+            snap = _finite_or_none(self._tracking_errors(q, cmd))
+            with self._lock:
+                self._snapshot = snap
+
+    def _control_loop(self) -> None:
+        period = self.control_period_s
+        next_t = time.monotonic()
+        k = 0
+        while not self._stop.is_set():
+            now = time.monotonic()
+            try:
+                self._tick(now, k)
+            except Exception:
+                log.exception("control tick failed: e-stop")
+                with self._lock:
+                    self._estop = True
+                    self._estop_reason = "internal error in the control loop"
+                    self._count["tick_errors"] += 1
+            k += 1
+            took = time.monotonic() - now
+            next_t += period
+            late = time.monotonic() - next_t
+            with self._lock:
+                self._loop["ticks"] = k
+                self._loop["max_tick_s"] = max(self._loop["max_tick_s"], took)
+                if late > 0:
+                    self._loop["late_ticks"] += 1
+            if late > 0.1:       # far behind (machine stalled): re-anchor the schedule
+                next_t = time.monotonic()
+            elif late < 0:
+                time.sleep(-late)
+
+    def _status_loop(self) -> None:
+        period = self.settings.status_period_s
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self.server.publish_status()
+            except Exception:
+                log.exception("status publication failed")
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < -1.0:
+                next_t = time.monotonic()
+            self._stop.wait(max(0.0, delay))
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> None:
+        """Start the control and status threads."""
+        for target, name in ((self._control_loop, "ctcs-control"),
+                             (self._status_loop, "ctcs-status")):
+            t = threading.Thread(target=target, name=name, daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def summary(self) -> dict[str, Any]:
+        """The final status document (also printed on exit)."""
+        doc = self._handle_status()
+        doc["remote"] = _counters_dict(self.server.counters)
+        doc["selection_worker"] = {"requests": self.selector.requests,
+                                   "restarts": self.selector.restarts}
+        return _finite_or_none(doc)
+
+    def close(self) -> None:
+        """Stop the threads, the controller, the selection worker and the zenoh entities."""
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=5.0)
+        self._threads.clear()
+        server = getattr(self, "server", None)
+        if server is not None:
+            server.close()
+        if self._controller is not None:
+            self._controller.close()
+        for e in reversed(self._entities):
+            try:
+                e.close()
+            except Exception:
+                log.exception("closing %s failed", e)
+        self._entities.clear()
+        try:
+            self.session.close()
+        except Exception:
+            log.exception("closing the zenoh session failed")
+        self.selector.close()
+
+
+def _counters_dict(counters: Any) -> dict[str, Any]:
+    from dataclasses import asdict
+
+    return asdict(counters)
+
+
+def encode_relay_twin_load(ee_wrench: Any) -> bytes:
+    """The twin's load document ``{"ee_wrench": [6]}`` (schema ``ctcs.twin.load/1``)."""
+    import json
+
+    w = [float(x) for x in np.asarray(ee_wrench, dtype=float)]
+    return json.dumps({"schema": "ctcs.twin.load/1", "ee_wrench": w}).encode()
+
+
+def encode_place(q: np.ndarray) -> bytes:
+    """The twin's placement document ``{"q": [nq]}`` (schema ``ctcs.twin.place/1``)."""
+    import json
+
+    return json.dumps({"schema": "ctcs.twin.place/1",
+                       "q": [float(x) for x in np.asarray(q, dtype=float)]}).encode()
