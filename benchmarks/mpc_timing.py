@@ -1,17 +1,26 @@
-"""MPC solve time over repeated solves from perturbed states (a benchmark, not a test).
+"""MPC solve time (a benchmark, not a test): closed loop in the MuJoCo twin, both modes.
 
-    python benchmarks/mpc_timing.py [--json] [--solves N] [--scenario NAME ...] [--set KEY=VALUE ...]
+    python benchmarks/mpc_timing.py [--json] [--duration S] [--preset NAME ...]
+    python benchmarks/mpc_timing.py --open-loop [--json] [--solves N] [--scenario NAME ...] [--set KEY=VALUE ...]
 
-Each scenario replays the receding horizon without a simulator: at every replan (every
-``loop.replan_period_s``) the observation is the previous plan's prediction at that time
-perturbed by Gaussian noise (base position σ = 3 mm, joints σ = 0.01 rad, velocities
-σ = 0.03), then the MPC solves with no deadline. Solve 0 of each scenario is cold, the rest
-are warm. Printed per scenario: wall-clock solve time p50 / p99 / max [ms] (warm solves),
-the solving thread's CPU time p50 / p99 (insensitive to other processes on the machine), the
-cold solve, iterations (median / max), the status counts, and the 500 Hz tracker's time per
-tick (p50 / p99 over 250 ticks on the last plan). ``--set`` overrides
-MpcSettings fields (tuning), e.g. ``--set ipopt_tol=1e-3``. The closed-loop version in the
-MuJoCo twin comes with ``ctcs sim``.
+Closed loop (default): for each preset (default paper/sticking/5/20 and paper/walking/5/20)
+the CTCS selection picks the configuration (``SimConfig`` defaults), then ``ctcs.sim`` runs
+the 10 Hz MPC and the 500 Hz tracker on the twin in lockstep for ``--duration`` simulated
+seconds (default 10). Every solve is timed on the wall clock (no deadline in lockstep, so the
+plan is identical to an undisturbed run); printed per preset: solve time p50 / p95 / p99 / max
+[ms] over all solves (the first, cold one included), the share over 50 ms, the solves slower
+than ``loop.solve_deadline_s`` (what real time would have counted as deadline misses),
+iterations (median / max), the tracking metrics and the real-time factor of the run.
+
+Open loop (``--open-loop``, the development benchmark): each scenario replays the receding
+horizon without a simulator: at every replan (every ``loop.replan_period_s``) the observation
+is the previous plan's prediction at that time perturbed by Gaussian noise (base position
+σ = 3 mm, joints σ = 0.01 rad, velocities σ = 0.03), then the MPC solves with no deadline.
+Solve 0 of each scenario is cold, the rest are warm. Printed per scenario: wall-clock solve
+time p50 / p99 / max [ms] (warm solves), the solving thread's CPU time p50 / p99
+(insensitive to other processes on the machine), the cold solve, iterations (median / max),
+the status counts, and the 500 Hz tracker's time per tick (p50 / p99 over 250 ticks on the
+last plan). ``--set`` overrides MpcSettings fields (tuning), e.g. ``--set ipopt_tol=1e-3``.
 """
 
 from __future__ import annotations
@@ -136,17 +145,81 @@ def _steal_share(before: list[int] | None) -> float | None:
     return d[7] / max(sum(d), 1)
 
 
+CLOSED_LOOP_PRESETS = ("paper/sticking/5/20", "paper/walking/5/20")
+
+
+def closed_loop(presets: list[str], duration_s: float) -> list[dict]:
+    from ctcs.control import default_controller_config
+    from ctcs.sim import ClosedLoop
+    from ctcs.task import preset
+
+    budget = default_controller_config().loop.solve_deadline_s
+    rows = []
+    for name in presets:
+        loop = ClosedLoop(preset(name))
+        res = loop.run(duration_s, keep_trace=False)
+        st = loop.controller.stats
+        t = np.asarray(st.solve_times_s) * 1e3
+        it = np.asarray(st.iterations)
+        cpu = np.asarray(st.solve_cpu_times_s) * 1e3
+        rows.append({
+            "preset": name, "mode": res.mode, "surface": res.surface,
+            "simulated_s": res.duration_s, "fell": res.fell, "solves": int(t.size),
+            "p50_ms": float(np.percentile(t, 50)), "p95_ms": float(np.percentile(t, 95)),
+            "p99_ms": float(np.percentile(t, 99)), "max_ms": float(t.max()),
+            "cold_ms": float(t[0]), "share_over_50ms": float(np.mean(t > 50.0)),
+            "cpu_p50_ms": float(np.percentile(cpu, 50)), "cpu_p99_ms": float(np.percentile(cpu, 99)),
+            "cpu_max_ms": float(cpu.max()),
+            "solves_over_deadline": int(np.count_nonzero(t > 1e3 * budget)),
+            "deadline_s": budget,
+            "iterations_median": float(np.median(it)), "iterations_max": int(it.max()),
+            "mpc_failures": res.mpc_failures,
+            "ee_position_rmse_m": res.ee_position_rmse_m,
+            "base_velocity_mean_error_mps": res.base_velocity_mean_error_mps,
+            "support_contact_fraction": res.support_contact_fraction,
+            "real_time_factor": res.real_time_factor,
+        })
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", action="store_true", help="print one JSON document")
+    ap.add_argument("--open-loop", action="store_true",
+                    help="the open-loop replay scenarios instead of the closed loop in the twin")
+    ap.add_argument("--duration", type=float, default=10.0, help="closed loop: simulated s per preset")
+    ap.add_argument("--preset", nargs="*", default=list(CLOSED_LOOP_PRESETS),
+                    help="closed loop: task presets (default: one sticking, one walking)")
     ap.add_argument("--solves", type=int, default=100, help="solves per scenario (default 100)")
     ap.add_argument("--scenario", nargs="*", default=list(SCENARIOS), choices=SCENARIOS)
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="MpcSettings overrides")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    overrides = dict(kv.split("=", 1) for kv in args.set)
     t0 = time.perf_counter()
     t0_stat = _cpu_stat()
+    if not args.open_loop:
+        if not (args.duration > 0):
+            raise SystemExit("--duration must be > 0")
+        rows = closed_loop(args.preset, args.duration)
+        doc = {"benchmark": "mpc_timing", "kind": "closed_loop", "cpu_count": os.cpu_count(),
+               "load_average_1min": os.getloadavg()[0], "steal_share": _steal_share(t0_stat),
+               "duration_s": args.duration, "runs": rows,
+               "p99_ms_worst_run": max(r["p99_ms"] for r in rows), "wall_s": time.perf_counter() - t0}
+        if args.json:
+            print(json.dumps(doc, indent=2))
+            return
+        steal = "n/a" if doc["steal_share"] is None else f"{100 * doc['steal_share']:.1f} %"
+        print(f"closed loop, {args.duration:g} s per preset; load average {doc['load_average_1min']:.2f} "
+              f"on {doc['cpu_count']} cores, CPU steal {steal}")
+        for r in rows:
+            print(f"{r['preset']:>22} ({r['surface']}): {r['solves']} solves  p50 {r['p50_ms']:6.1f}  "
+                  f"p95 {r['p95_ms']:6.1f}  p99 {r['p99_ms']:6.1f}  max {r['max_ms']:6.1f} ms "
+                  f"({100 * r['share_over_50ms']:.1f} % > 50 ms, {r['solves_over_deadline']} over the "
+                  f"{1e3 * r['deadline_s']:.0f} ms deadline)  cpu p50 {r['cpu_p50_ms']:.1f} p99 "
+                  f"{r['cpu_p99_ms']:.1f} ms  it. median {r['iterations_median']:.0f} "
+                  f"max {r['iterations_max']}  RTF {r['real_time_factor']:.2f}")
+        return
+    overrides = dict(kv.split("=", 1) for kv in args.set)
     rows = [run(s, args.solves, overrides, args.seed) for s in args.scenario]
     all_warm = {"p99_ms_worst_scenario": max(r["p99_ms"] for r in rows)}
     doc = {"benchmark": "mpc_timing", "cpu_count": os.cpu_count(), "load_average_1min": os.getloadavg()[0],

@@ -63,7 +63,9 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("frame", &SupportContact::frame)
       .def_readwrite("normal", &SupportContact::normal, "unit normal toward the robot (3,)")
       .def_readwrite("mu_static", &SupportContact::mu_static)
-      .def_readwrite("mu_kinetic", &SupportContact::mu_kinetic);
+      .def_readwrite("mu_kinetic", &SupportContact::mu_kinetic)
+      .def_readwrite("point_m", &SupportContact::point_m,
+                     "a point of the surface plane, world (3,) [m]; NaN: unknown (distance held)");
 
   py::class_<Reference>(mm, "Reference")
       .def(py::init<>())
@@ -94,6 +96,7 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("w_ee_moment_per_Nm2", &MpcSettings::w_ee_moment_per_Nm2)
       .def_readwrite("w_foot_force_per_N2", &MpcSettings::w_foot_force_per_N2)
       .def_readwrite("w_support_force_per_N2", &MpcSettings::w_support_force_per_N2)
+      .def_readwrite("support_gap_time_constant_s", &MpcSettings::support_gap_time_constant_s)
       .def_readwrite("mu_ground", &MpcSettings::mu_ground)
       .def_readwrite("foot_force_min_N", &MpcSettings::foot_force_min_N)
       .def_readwrite("foot_force_max_N", &MpcSettings::foot_force_max_N)
@@ -182,6 +185,10 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("swing_kp_per_s2", &TrackerSettings::swing_kp_per_s2)
       .def_readwrite("swing_kd_per_s", &TrackerSettings::swing_kd_per_s)
       .def_readwrite("contact_kd_per_s", &TrackerSettings::contact_kd_per_s)
+      .def_readwrite("support_gap_kp_per_s2", &TrackerSettings::support_gap_kp_per_s2)
+      .def_readwrite("support_normal_force_control", &TrackerSettings::support_normal_force_control)
+      .def_readwrite("support_normal_force_min_N", &TrackerSettings::support_normal_force_min_N)
+      .def_readwrite("smooth_feedforward", &TrackerSettings::smooth_feedforward)
       .def_readwrite("w_base_acceleration", &TrackerSettings::w_base_acceleration)
       .def_readwrite("w_joint_acceleration", &TrackerSettings::w_joint_acceleration)
       .def_readwrite("w_swing_acceleration", &TrackerSettings::w_swing_acceleration)

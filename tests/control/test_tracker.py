@@ -193,3 +193,38 @@ def test_tracker_without_plan_and_bad_input(robot, make_tracker, make_mpc):
 
     with pytest.raises(ValueError, match="malformed plan"):
         trk.set_plan(_core.mpc.Plan())
+
+
+@pytest.mark.parametrize("force_control", [True, False])
+def test_plate_normal_force_or_kinematic_row(robot, make_mpc, make_tracker, force_control):
+    """Force-controlled plate normal: the QP's normal force is the plan's (at least the
+    configured minimum); kinematic: the plate's normal acceleration row holds instead."""
+    q0 = robot.nominal_stand
+    ref = make_reference(q0, ee_wrench=[0, 30, -10, 0, 0, 0], support="sticking", **WALL)
+    plan = _plan(make_mpc, ref, q0, np.zeros(robot.nv))
+    trk = make_tracker(support_normal_force_control=force_control, smooth_feedforward=False)
+    trk.set_reference(ref)
+    trk.set_plan(plan)
+    cmd = trk.update(0.01, plan.q[0], plan.v[0])
+    assert cmd.status == "optimal"
+    n = np.asarray(WALL["support_normal"], dtype=float)
+    lam_n = float(n @ trk.last_qp.support_force)
+    planned = max(float(n @ plan.support_force[0]), 5.0)
+    if force_control:
+        assert lam_n == pytest.approx(planned, abs=1e-4)
+    else:
+        assert trk.last_qp.contact_residual < 1e-4 and lam_n >= -1e-6
+
+
+def test_tracker_holds_past_the_plan_horizon(robot, make_mpc, make_tracker):
+    """A tick after the plan's last knot (dropped replans) holds the last knot: a finite command."""
+    q0 = robot.nominal_stand
+    ref = make_reference(q0, ee_wrench=[0, 0, -20, 0, 0, 0])
+    plan = _plan(make_mpc, ref, q0, np.zeros(robot.nv))
+    trk = make_tracker()
+    trk.set_reference(ref)
+    trk.set_plan(plan)
+    t_end = plan.t0_s + plan.dt_s * (plan.knots - 1)
+    cmd = trk.update(t_end + 0.5, plan.q[-1], np.zeros(robot.nv))
+    assert cmd.status == "optimal" and np.all(np.isfinite(cmd.tau_ff))
+    np.testing.assert_allclose(cmd.q_des, plan.q[-1][7:], atol=1e-9)

@@ -128,6 +128,7 @@ struct Mpc::Impl {
   VectorXd q_obs, v_obs;
   Reference ref;
   Matrix3d Rs = Matrix3d::Identity();  // surface frame columns (t1, t2, n)
+  double gap_rho = 1.0;                // plate normal row: d_{k+1} = ρ d_k (1: hold the distance)
 
   // Per solve.
   std::vector<StanceMask> stance;  // N + 1
@@ -416,6 +417,8 @@ void Mpc::Impl::validate_settings() const {
   require(s.foot_force_min_N >= 0 && s.foot_force_min_N < s.foot_force_max_N,
           "MpcSettings: need 0 <= foot_force_min_N < foot_force_max_N");
   require(s.support_force_max_N > 0, "MpcSettings.support_force_max_N must be > 0");
+  require(std::isfinite(s.support_gap_time_constant_s) && s.support_gap_time_constant_s > 0,
+          "MpcSettings.support_gap_time_constant_s must be > 0");
   require(s.ee_wrench_max > 0, "MpcSettings.ee_wrench_max must be > 0");
   require(s.torque_limit_fraction > 0 && s.torque_limit_fraction <= 1.0,
           "MpcSettings.torque_limit_fraction must be in (0, 1]");
@@ -512,11 +515,13 @@ void Mpc::Impl::set_support_frame() {
   const SupportContact& sc = ref.support;
   G_plate.setZero();
   Rs.setIdentity();
+  gap_rho = 1.0;
   fid[kPlate] = 0;
   parent[kPlate] = 0;
   if (sc.mode == SupportMode::kNone) return;
   fid[kPlate] = model.getFrameId(sc.frame);
   parent[kPlate] = model.frames[fid[kPlate]].parentJoint;
+  gap_rho = sc.point_m.allFinite() ? std::exp(-s.dt_s / s.support_gap_time_constant_s) : 1.0;
   const Vector3d nrm = sc.normal.normalized();
   Vector3d t1 = nrm.unitOrthogonal();
   if (sc.mode == SupportMode::kSliding)
@@ -812,11 +817,21 @@ void Mpc::Impl::eval_stage(int k, bool derivs) {
       if (hold && k > 0) J.block(r, kCDk, 3, nv) = -a.J[i].topRows<3>();
     }
   }
-  // Plate: R_sᵀ (p_c(q_{k+1}) − p_c(q_k)) (rows t1, t2, n).
+  // Plate: R_sᵀ (p_c(q_{k+1}) − p_c(q_k)) (rows t1, t2, n). With a known plane point p_Π the
+  // normal row is d_{k+1} − ρ d_k, d = n·(p_c − p_Π), ρ = exp(−dt/τ_gap): the distance to the
+  // plane decays (a plate that lost contact is brought back; ρ = 1 without a plane point).
   g.segment<3>(kRPlate) = Rs.transpose() * (b.p[kPlate] - a.p[kPlate]);
+  if (gap_rho < 1.0) {
+    const Vector3d& nrm = Rs.col(2);
+    const Vector3d& pp = ref.support.point_m;
+    g[kRPlate + 2] = nrm.dot(b.p[kPlate] - pp) - gap_rho * nrm.dot(a.p[kPlate] - pp);
+  }
   if (derivs) {
     J.block(kRPlate, kCDk1, 3, nv) = Rs.transpose() * b.J[kPlate].topRows<3>();
-    if (k > 0) J.block(kRPlate, kCDk, 3, nv) = -Rs.transpose() * a.J[kPlate].topRows<3>();
+    if (k > 0) {
+      J.block(kRPlate, kCDk, 3, nv) = -Rs.transpose() * a.J[kPlate].topRows<3>();
+      J.block(kRPlate + 2, kCDk, 1, nv) *= gap_rho;
+    }
   }
 }
 

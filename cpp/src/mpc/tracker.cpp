@@ -100,6 +100,9 @@ struct Tracker::Impl {
 
 Tracker::Impl::Impl(const std::string& urdf, const TrackerSettings& settings) : s(settings) {
   require(s.mu_ground > 0, "TrackerSettings.mu_ground must be > 0");
+  require(std::isfinite(s.support_normal_force_min_N) && s.support_normal_force_min_N >= 0 &&
+              s.support_normal_force_min_N <= s.support_force_max_N,
+          "TrackerSettings.support_normal_force_min_N must be in [0, support_force_max_N]");
   require(s.foot_force_min_N >= 0 && s.foot_force_min_N < s.foot_force_max_N,
           "TrackerSettings: need 0 <= foot_force_min_N < foot_force_max_N");
   require(s.torque_limit_fraction > 0 && s.torque_limit_fraction <= 1, "TrackerSettings.torque_limit_fraction must be in (0, 1]");
@@ -184,11 +187,24 @@ void Tracker::Impl::interpolate(double t, VectorXd& q, VectorXd& v, VectorXd& a,
   const VectorXd q0 = plan.q.row(k).transpose(), q1 = plan.q.row(k + 1).transpose();
   q = pinocchio::interpolate(model, q0, q1, alpha);
   v = (1.0 - alpha) * plan.v.row(k).transpose() + alpha * plan.v.row(k + 1).transpose();
-  if (tau > N) a.setZero();
-  else a = (plan.v.row(k + 1) - plan.v.row(k)).transpose() / plan.dt_s;
-  f = plan.foot_forces.row(k).transpose();
-  lam = plan.support_force.row(k).transpose();
-  w = plan.ee_wrench.row(k).transpose();
+  // Interval quantities (acceleration (v_{k+1} − v_k)/dt, forces, EE wrench) hold over
+  // [t_k, t_{k+1}). Zero-order hold steps them every dt; with smooth_feedforward they are taken
+  // as values at the interval midpoints and interpolated linearly between neighbouring midpoints
+  // (held before the first and after the last), so the feed-forward has no 20 Hz steps.
+  auto acc = [&](int j) -> VectorXd { return (plan.v.row(j + 1) - plan.v.row(j)).transpose() / plan.dt_s; };
+  int j0 = k, j1 = k;
+  double beta = 0.0;
+  if (s.smooth_feedforward) {
+    const double m = std::min(std::max(tau - 0.5, 0.0), static_cast<double>(N - 1));
+    j0 = std::min(static_cast<int>(std::floor(m)), N - 1);
+    j1 = std::min(j0 + 1, N - 1);
+    beta = m - j0;
+  }
+  if (tau > N) a = VectorXd::Zero(plan.v.cols());  // past the horizon: hold (a may be unsized)
+  else a = (1.0 - beta) * acc(j0) + beta * acc(j1);
+  f = ((1.0 - beta) * plan.foot_forces.row(j0) + beta * plan.foot_forces.row(j1)).transpose();
+  lam = ((1.0 - beta) * plan.support_force.row(j0) + beta * plan.support_force.row(j1)).transpose();
+  w = ((1.0 - beta) * plan.ee_wrench.row(j0) + beta * plan.ee_wrench.row(j1)).transpose();
 }
 
 // ================================================================================================
@@ -307,6 +323,7 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
   pinocchio::getFrameJacobian(model, d, p.ee, pinocchio::LOCAL_WORLD_ALIGNED, Je);
   pinocchio::getFrameJacobian(model, d, p.plate, pinocchio::LOCAL_WORLD_ALIGNED, Jc6);
   const MatrixXd Jc = Jc6.topRows<3>();
+  const Vector3d pc = d.oMf[p.plate].translation();
   const Vector3d dJv_c =
       pinocchio::getFrameClassicalAcceleration(model, d, p.plate, pinocchio::LOCAL_WORLD_ALIGNED).linear();
 
@@ -383,13 +400,37 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
     r += 3;
   }
   const Vector3d t1 = p.Rs.col(0), t2 = p.Rs.col(1), nn = p.Rs.col(2);
+  // Plate normal: n·a_c = −k_d n·v_c − k_p d, d = n·(p_c − p_Π) (k_p term only with a plane point).
+  const Vector3d& pp = p.ref.support.point_m;
+  const double gap_acc =
+      (mode != SupportMode::kNone && pp.allFinite()) ? s.support_gap_kp_per_s2 * nn.dot(pc - pp) : 0.0;
+  // Normal direction of the plate: kinematic (the plate's normal acceleration is prescribed,
+  // λ_n free) or force-controlled (λ_n prescribed: the plan's normal force, at least
+  // support_normal_force_min_N; the normal acceleration is left to the dynamics, so the robot
+  // leans on the surface instead of being position-servoed against a stiff, unilateral contact).
+  const bool force_n = s.support_normal_force_control;
+  const double lam_n = std::min(std::max(nn.dot(lp), s.support_normal_force_min_N), s.support_force_max_N);
   if (mode == SupportMode::kSticking) {
-    A.block(r, 0, 3, nv) = Jc;
-    b.segment<3>(r) = -dJv_c - s.contact_kd_per_s * (Jc * v);
+    if (force_n) {
+      A.block(r, 0, 1, nv) = t1.transpose() * Jc;
+      b[r] = -t1.dot(dJv_c + s.contact_kd_per_s * (Jc * v));
+      A.block(r + 1, 0, 1, nv) = t2.transpose() * Jc;
+      b[r + 1] = -t2.dot(dJv_c + s.contact_kd_per_s * (Jc * v));
+      A.block(r + 2, kZl, 1, 3) = nn.transpose();
+      b[r + 2] = lam_n;
+    } else {
+      A.block(r, 0, 3, nv) = Jc;
+      b.segment<3>(r) = -dJv_c - s.contact_kd_per_s * (Jc * v) - gap_acc * nn;
+    }
     r += 3;
   } else if (mode == SupportMode::kSliding) {
-    A.block(r, 0, 1, nv) = nn.transpose() * Jc;
-    b[r] = -nn.dot(dJv_c + s.contact_kd_per_s * (Jc * v));
+    if (force_n) {
+      A.block(r, kZl, 1, 3) = nn.transpose();
+      b[r] = lam_n;
+    } else {
+      A.block(r, 0, 1, nv) = nn.transpose() * Jc;
+      b[r] = -nn.dot(dJv_c + s.contact_kd_per_s * (Jc * v)) - gap_acc;
+    }
     A.block(r + 1, kZl, 1, 3) = (t1 + p.ref.support.mu_kinetic * nn).transpose();
     A.block(r + 2, kZl, 1, 3) = t2.transpose();
     r += 3;

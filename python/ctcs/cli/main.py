@@ -286,6 +286,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_remote_parser(sub)
     add_bench_parser(sub)
     add_demo_parser(sub)
+
+    from ctcs.cli.sim_cmd import add_parser as add_sim_parser
+
+    add_sim_parser(sub)
     return p
 
 

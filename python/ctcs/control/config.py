@@ -132,6 +132,7 @@ class MpcConfig:
     weights: MpcWeights
     ee_wrench_max: float
     torque_limit_fraction: float
+    support_gap_time_constant_s: float
     ipopt: IpoptConfig
 
     @property
@@ -154,6 +155,10 @@ class TrackerConfig:
     swing_kp_per_s2: float
     swing_kd_per_s: float
     contact_kd_per_s: float
+    support_gap_kp_per_s2: float
+    support_normal_force_control: bool
+    support_normal_force_min_N: float
+    smooth_feedforward: bool
     w_base_acceleration: float
     w_joint_acceleration: float
     w_swing_acceleration: float
@@ -208,6 +213,7 @@ class ControllerConfig:
             setattr(s, f.name, getattr(self.mpc.weights, f.name))
         s.ee_wrench_max = self.mpc.ee_wrench_max
         s.torque_limit_fraction = self.mpc.torque_limit_fraction
+        s.support_gap_time_constant_s = self.mpc.support_gap_time_constant_s
         ip = self.mpc.ipopt
         s.ipopt_tol = ip.tol
         s.ipopt_constr_viol_tol_N = ip.constr_viol_tol_N
@@ -270,7 +276,8 @@ def load_controller_config(path: str | Path | None = None) -> ControllerConfig:
                   acceptable_constr_viol_tol_N=pos, mu_init_cold=pos,
                   mu_init_warm=pos, warm_start_push=pos)
     mpc = _fill(MpcConfig, mpc_raw, "mpc", {"weights": weights, "ipopt": ipopt},
-                dt_s=pos, ee_wrench_max=pos, torque_limit_fraction=pos)
+                dt_s=pos, ee_wrench_max=pos, torque_limit_fraction=pos,
+                support_gap_time_constant_s=pos)
     if mpc.horizon_knots < 2:
         raise ControllerConfigError("mpc.horizon_knots: must be >= 2")
     if not 0 < mpc.torque_limit_fraction <= 1:

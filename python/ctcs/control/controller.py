@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,7 +47,9 @@ class ControllerStats:
     deadline_misses: int
     failures: int
     replans_skipped: int         #: real-time only: replan times that found the worker busy
-    solve_times_s: tuple[float, ...]
+    replans_dropped: int         #: replans dropped on request (``step(..., replan=False)``)
+    solve_times_s: tuple[float, ...]         #: wall-clock time of each solve [s]
+    solve_cpu_times_s: tuple[float, ...]     #: CPU time of the solving thread per solve [s]
     iterations: tuple[int, ...]
     last_plan_status: str
 
@@ -80,7 +83,9 @@ class Controller:
         self._steps = 0
         self._replans = 0
         self._skipped = 0
+        self._dropped = 0
         self._times: list[float] = []
+        self._cpu: list[float] = []
         self._iters: list[int] = []
         self._last_status = "hold"
         self._counts = (0, 0, 0)          # (solves, deadline misses, failures), read from the MPC
@@ -101,9 +106,13 @@ class Controller:
         self.tracker.set_reference(reference)
         self._next_replan = -math.inf  # replan at the next step
 
-    def step(self, t_s: float, q: np.ndarray, v: np.ndarray):
+    def step(self, t_s: float, q: np.ndarray, v: np.ndarray, *, replan: bool = True):
         """One control tick at t_s [s] with q (nq,), v (nv,) → ``ctcs._core.mpc.MotorCommand``
-        (19 motors, tree order)."""
+        (19 motors, tree order).
+
+        replan: False drops a replan that falls due at this tick (fault injection: a lost
+        or late plan); it is counted in ``stats.replans_dropped`` and the tracker keeps the
+        last accepted plan."""
         q = self._check(q, self.robot.nq, "q")
         v = self._check(v, self.robot.nv, "v")
         if not math.isfinite(t_s):
@@ -116,7 +125,10 @@ class Controller:
             # On the 10 Hz grid from the first replan; after a gap, restart the grid at t_s.
             nxt = self._next_replan + period
             self._next_replan = nxt if t_s < nxt - 1e-9 else t_s + period
-            self._replan(t_s, q, v)
+            if replan:
+                self._replan(t_s, q, v)
+            else:
+                self._dropped += 1
         if self.mode == "realtime":
             with self._lock:
                 plan, self._pending = self._pending, None
@@ -133,7 +145,8 @@ class Controller:
             return ControllerStats(
                 steps=self._steps, replans=self._replans, solves=solves,
                 deadline_misses=misses, failures=failures,
-                replans_skipped=self._skipped, solve_times_s=tuple(self._times),
+                replans_skipped=self._skipped, replans_dropped=self._dropped,
+                solve_times_s=tuple(self._times), solve_cpu_times_s=tuple(self._cpu),
                 iterations=tuple(self._iters), last_plan_status=self._last_status)
 
     @property
@@ -173,11 +186,12 @@ class Controller:
             raise ControllerError(f"{name}: contains NaN or inf")
         return a
 
-    def _record(self, plan: Any, accepted: Any) -> None:
+    def _record(self, plan: Any, accepted: Any, cpu_s: float) -> None:
         """Bookkeeping after a solve (caller holds the lock in real-time mode)."""
         self._counts = (self.mpc.solves, self.mpc.deadline_misses, self.mpc.failures)
         self._accepted = accepted
         self._times.append(plan.solve_time_s)
+        self._cpu.append(cpu_s)
         self._iters.append(plan.iterations)
         self._last_status = plan.status
         if not plan.fresh:
@@ -188,9 +202,11 @@ class Controller:
         self._replans += 1
         if self.mode == "lockstep":
             self.mpc.set_observation(t_s, q, v)
+            c0 = time.thread_time()
             plan = self.mpc.solve(self.config.loop.lockstep_deadline_s)
+            cpu = time.thread_time() - c0
             accepted = self.mpc.plan
-            self._record(plan, accepted)
+            self._record(plan, accepted, cpu)
             self.tracker.set_plan(accepted)
             return
         with self._wake:
@@ -211,7 +227,9 @@ class Controller:
                 self._busy = True
             try:
                 self.mpc.set_observation(t_s, q, v)
+                c0 = time.thread_time()
                 plan = self.mpc.solve(self.config.loop.solve_deadline_s)
+                cpu = time.thread_time() - c0
                 accepted = self.mpc.plan
                 counts = (self.mpc.solves, self.mpc.deadline_misses, self.mpc.failures)
             except BaseException as e:  # surfaced by the next step()
@@ -221,7 +239,7 @@ class Controller:
                     self._wake.notify_all()
                 return
             with self._wake:
-                self._record(plan, accepted)
+                self._record(plan, accepted, cpu)
                 self._counts = counts
                 self._pending = accepted
                 self._busy = False

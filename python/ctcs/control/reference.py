@@ -39,7 +39,8 @@ def make_reference(q_ref: np.ndarray, *, mode: str = "sticking",
                    ee_position_m: np.ndarray | None = None,
                    base_velocity_mps: np.ndarray | None = None,
                    support: str = "none", support_frame: str = "plate_face",
-                   support_normal: np.ndarray | None = None, mu_static: float = 0.5,
+                   support_normal: np.ndarray | None = None,
+                   support_point_m: np.ndarray | None = None, mu_static: float = 0.5,
                    mu_kinetic: float = 0.3, t_ref_s: float = 0.0,
                    config: ControllerConfig | None = None, robot: Any | None = None):
     """A validated ``ctcs._core.mpc.Reference``.
@@ -49,7 +50,9 @@ def make_reference(q_ref: np.ndarray, *, mode: str = "sticking",
     N·m] applied TO the EE (default zero); ee_position_m: p_e^d in the world at t_ref_s (3,)
     [m] (default: the EE position of q_ref); base_velocity_mps (3,) world (default zero);
     support: "none", "sticking" or "sliding" with support_frame (plate_face / plate_edge),
-    support_normal (unit, toward the robot), μ_s, μ_k.
+    support_normal (unit, toward the robot), support_point_m (3,) [m]: a point of the surface
+    plane (world; when given, the contact point is driven onto the plane, else it keeps its
+    observed distance), μ_s, μ_k.
     """
     from ctcs import _core
     from ctcs.model import load_robot
@@ -91,6 +94,8 @@ def make_reference(q_ref: np.ndarray, *, mode: str = "sticking",
                 raise ReferenceError(f"{name}: must be finite and >= 0, got {mu!r}")
         sc.frame = support_frame
         sc.normal = n
+        if support_point_m is not None:
+            sc.point_m = _vec(support_point_m, 3, "support_point_m")
         sc.mu_static = float(mu_static)
         sc.mu_kinetic = float(mu_kinetic)
     ref.support = sc
@@ -115,7 +120,7 @@ def reference_from_task(task: Any, q_ref: np.ndarray, surface: Any | None = None
                           base_velocity_mps=task.base_velocity_mps,
                           support="sticking" if task.mode == "sticking" else "sliding",
                           support_frame=surface.robot_point, support_normal=surface.normal,
-                          mu_static=surface.mu_static, mu_kinetic=surface.mu_kinetic,
+                          support_point_m=surface.point_m, mu_static=surface.mu_static, mu_kinetic=surface.mu_kinetic,
                           t_ref_s=t_ref_s, config=config, robot=robot)
 
 

@@ -67,6 +67,18 @@ ROOT_JOINT = "root_joint"
 IMU_LINK = "imu"
 
 SupportFriction = Literal["static", "kinetic"]
+#: How the plate touches a support: "box" (the plate box collides), or a domed pad whose apex
+#: is the named contact point — "face_pad" (plate_face, surfaces with a horizontal normal) or
+#: "edge_pad" (plate_edge, table tops); with a pad the box is visual only (docs/controller.md, "Closed loop").
+PlateContact = Literal["box", "face_pad", "edge_pad"]
+PLATE_CONTACTS = ("box", "face_pad", "edge_pad")
+#: How kinetic friction on the support surfaces is realised (``support_friction="kinetic"``):
+#: "solver" — MuJoCo's friction cone; "explicit" — the surfaces are frictionless in the solver
+#: (condim 1) and :meth:`TwinModel.apply_explicit_friction` adds the Coulomb force μ_k f_n
+#: against the slip velocity (docs/controller.md, "Closed loop": MuJoCo's convex contact model makes a sliding
+#: contact separate at a normal velocity of order μ|v_t|, so a plate sliding along a wall hops).
+KineticFriction = Literal["solver", "explicit"]
+KINETIC_FRICTIONS = ("solver", "explicit")
 
 # Collision bitmasks (see module docstring).
 _ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 1, 2
@@ -113,6 +125,14 @@ class TwinParams:
     table_slab_m: float = 0.03
     table_pedestal_setback_m: float = 0.25  #: pedestal starts this far behind the near edge [m]
     ground_size_m: float = 12.0     #: half-extent of the (visual) ground plane [m]
+    #: Domed contact pads (``plate_contact``): sphere radii [m]. The face pad's apex is
+    #: plate_face (a 2 cm dome: the contact stays within r·tilt of the point); the edge pad's
+    #: apex is plate_edge (half the plate thickness: a rounded lower edge flush with the faces).
+    plate_face_pad_radius_m: float = 0.02
+    plate_edge_pad_radius_m: float = 0.005
+    #: Explicit kinetic friction: regularising slip speed v_ε of F = −μ f_n v_t / √(|v_t|² + v_ε²)
+    #: [m/s] (below ~v_ε the force fades linearly, which keeps it smooth through zero slip).
+    explicit_friction_slip_reg_mps: float = 0.005
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,6 +168,12 @@ class TwinModel:
     surface_geom_ids: Mapping[str, int]   #: surface name → collision geom id
     sensor_slices: Mapping[str, slice]    #: sensor name → slice into data.sensordata
     frame_body_ids: Mapping[str, int] = field(default_factory=dict)  #: named frames → body
+    plate_contact: str = "box"        #: see :data:`PlateContact`
+    #: the plate geom that collides with the environment: ``plate_geom_id`` (box) or the pad
+    plate_contact_geom_id: int = -1
+    #: explicit kinetic friction: surface geom id → μ_k (empty: friction from the solver)
+    explicit_friction_mu: Mapping[int, float] = field(default_factory=dict)
+    explicit_friction_slip_reg_mps: float = 0.005  #: see :class:`TwinParams`
 
     # ---------------------------------------------------------------- state
     def make_data(self) -> mujoco.MjData:
@@ -217,6 +243,46 @@ class TwinModel:
         t = data.sensordata[self.sensor_slices["ee_torque"]]
         return -np.concatenate([R @ f, R @ t])
 
+    # ---------------------------------------------------------------- explicit friction
+    def apply_explicit_friction(self, data: mujoco.MjData) -> float:
+        """Kinetic (Coulomb) friction of the surfaces in ``explicit_friction_mu``: for each of
+        their contacts with the robot, F = −μ_k f_n v_t / √(|v_t|² + v_ε²) at the contact point
+        (f_n: the contact's normal force [N] from the last step, v_t: the robot point's slip
+        velocity along the surface [m/s]), written into ``data.qfrc_applied`` (overwritten:
+        the twin uses qfrc_applied for nothing else). Call once before every ``mj_step``.
+        Returns the total friction force magnitude applied [N]."""
+        data.qfrc_applied[:] = 0.0
+        if not self.explicit_friction_mu:
+            return 0.0
+        m = self.model
+        f6 = np.zeros(6)
+        vel = np.zeros(6)
+        total = 0.0
+        eps2 = self.explicit_friction_slip_reg_mps ** 2
+        for k in range(data.ncon):
+            c = data.contact[k]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g1 in self.explicit_friction_mu:
+                env, rob, sign = g1, g2, 1.0    # frame normal points from geom1 (env) to the robot
+            elif g2 in self.explicit_friction_mu:
+                env, rob, sign = g2, g1, -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(m, data, k, f6)
+            fn = float(f6[0])
+            if fn <= 0.0:
+                continue
+            n = sign * np.asarray(c.frame[:3])   # unit normal into the robot
+            body = int(m.geom_bodyid[rob])
+            mujoco.mj_objectVelocity(m, data, mujoco.mjtObj.mjOBJ_BODY, body, vel, 0)
+            p = np.asarray(c.pos)
+            v = vel[3:] + np.cross(vel[:3], p - data.xpos[body])
+            vt = v - (v @ n) * n
+            force = -self.explicit_friction_mu[env] * fn * vt / math.sqrt(vt @ vt + eps2)
+            mujoco.mj_applyFT(m, data, force, np.zeros(3), p, body, data.qfrc_applied)
+            total += float(np.linalg.norm(force))
+        return total
+
     # ---------------------------------------------------------------- loads
     def set_ee_wrench(self, data: mujoco.MjData, wrench_world: np.ndarray) -> None:
         """Apply a wrench (6,) (force [N], moment [N·m], world axes) to the end effector
@@ -280,7 +346,9 @@ def _surface_box(surface: Surface, params: TwinParams) -> tuple[np.ndarray, np.n
 def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None, *,
                     support_friction: SupportFriction = "static",
                     timestep_s: float = TIMESTEP_S,
-                    params: TwinParams | None = None) -> mujoco.MjSpec:
+                    params: TwinParams | None = None,
+                    plate_contact: PlateContact = "box",
+                    kinetic_friction: KineticFriction = "solver") -> mujoco.MjSpec:
     """The twin as an (uncompiled) :class:`mujoco.MjSpec`.
 
     robot: the composite robot (default :func:`ctcs.model.load_robot`); scene: the
@@ -293,7 +361,23 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
     (walking tasks: the plate slides along the surface). The ground always uses
     ``scene.ground_mu``. Environment geoms have the higher priority, so their coefficient
     is the contact's coefficient whatever the robot geom's own value.
+
+    plate_contact — :data:`PlateContact`: the default "box" lets the plate box collide (a
+    tilted flat plate then touches a support with one corner); "face_pad" / "edge_pad" make
+    the box visual only and add a domed pad (a sphere, ``params.plate_*_pad_radius_m``) whose
+    apex is plate_face / plate_edge, so the twin's contact is the point contact that the LP
+    and the controller model.
+
+    kinetic_friction — :data:`KineticFriction`: with "explicit" (walking tasks) the support
+    surfaces are frictionless in the solver (condim 1) and the caller adds their kinetic
+    friction with :meth:`TwinModel.apply_explicit_friction` before every step.
     """
+    if kinetic_friction not in KINETIC_FRICTIONS:
+        raise ValueError(f"kinetic_friction must be one of {KINETIC_FRICTIONS}, got {kinetic_friction!r}")
+    if kinetic_friction == "explicit" and support_friction != "kinetic":
+        raise ValueError("kinetic_friction='explicit' needs support_friction='kinetic'")
+    if plate_contact not in PLATE_CONTACTS:
+        raise ValueError(f"plate_contact must be one of {PLATE_CONTACTS}, got {plate_contact!r}")
     if support_friction not in ("static", "kinetic"):
         raise ValueError(
             f"support_friction must be 'static' or 'kinetic', got {support_friction!r}")
@@ -354,8 +438,18 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
     base.add_freejoint(name=ROOT_JOINT)
     robot_geom(base, "trunk", mujoco.mjtGeom.mjGEOM_BOX, [0.5 * s for s in p.trunk_box_m],
                rgba=(0.25, 0.25, 0.28, 1.0))
-    robot_geom(body(PLATE_LINK), "plate", mujoco.mjtGeom.mjGEOM_BOX,
-               [0.5 * s for s in desc.plate.size_m], rgba=(0.85, 0.55, 0.15, 1.0))
+    plate_box = robot_geom(body(PLATE_LINK), "plate", mujoco.mjtGeom.mjGEOM_BOX,
+                           [0.5 * s for s in desc.plate.size_m], rgba=(0.85, 0.55, 0.15, 1.0))
+    if plate_contact != "box":
+        # The frames' z axes are the outward normals (configs/robot/assembly.yaml), so a sphere
+        # centred r behind the frame origin has its apex at the contact point.
+        plate_box.contype = plate_box.conaffinity = 0
+        frame, r = ((PLATE_FACE_FRAME, p.plate_face_pad_radius_m) if plate_contact == "face_pad"
+                    else (PLATE_EDGE_FRAME, p.plate_edge_pad_radius_m))
+        if not (r > 0 and math.isfinite(r)):
+            raise ValueError(f"plate pad radius must be > 0, got {r}")
+        robot_geom(body(frame), "plate_pad", mujoco.mjtGeom.mjGEOM_SPHERE, [r, 0, 0],
+                   pos=(0.0, 0.0, -r), rgba=(0.2, 0.2, 0.2, 1.0))
     for foot in desc.foot_frames:
         fb = body(foot)
         robot_geom(fb, f"{foot}_sphere", mujoco.mjtGeom.mjGEOM_SPHERE,
@@ -419,8 +513,10 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
     for s in scene.surfaces:
         centre, half = _surface_box(s, p)
         mu = s.mu_static if support_friction == "static" else s.mu_kinetic
-        env_geom(f"surface_{s.name}", mujoco.mjtGeom.mjGEOM_BOX, half, centre, mu,
-                 colours[s.kind])
+        sg = env_geom(f"surface_{s.name}", mujoco.mjtGeom.mjGEOM_BOX, half, centre, mu,
+                      colours[s.kind])
+        if kinetic_friction == "explicit":
+            sg.condim = 1
         if s.kind == "horizontal_top":  # pedestal under the far part of the top
             y0 = centre[1] - half[1] + p.table_pedestal_setback_m
             y1 = centre[1] + half[1]
@@ -466,12 +562,16 @@ def _add_visual_capsules(spec: mujoco.MjSpec, base: mujoco.MjsBody) -> None:
 def build_twin_model(robot: RobotModel | None = None, scene: Scene | None = None, *,
                      support_friction: SupportFriction = "static",
                      timestep_s: float = TIMESTEP_S,
-                     params: TwinParams | None = None) -> TwinModel:
+                     params: TwinParams | None = None,
+                     plate_contact: PlateContact = "box",
+                     kinetic_friction: KineticFriction = "solver") -> TwinModel:
     """Compile :func:`build_twin_spec` and resolve the index maps (same arguments)."""
     robot = robot if robot is not None else load_robot()
     scene = scene if scene is not None else load_scene()
+    p = params if params is not None else TwinParams()
     spec = build_twin_spec(robot, scene, support_friction=support_friction,
-                           timestep_s=timestep_s, params=params)
+                           timestep_s=timestep_s, params=p, plate_contact=plate_contact,
+                           kinetic_friction=kinetic_friction)
     m = spec.compile()
     O = mujoco.mjtObj
 
@@ -532,6 +632,12 @@ def build_twin_model(robot: RobotModel | None = None, scene: Scene | None = None
             {s.name: oid(O.mjOBJ_GEOM, f"surface_{s.name}") for s in scene.surfaces}),
         sensor_slices=MappingProxyType(slices),
         frame_body_ids=MappingProxyType({f: oid(O.mjOBJ_BODY, f) for f in frames}),
+        plate_contact=plate_contact,
+        plate_contact_geom_id=oid(O.mjOBJ_GEOM, "plate" if plate_contact == "box" else "plate_pad"),
+        explicit_friction_mu=MappingProxyType(
+            {oid(O.mjOBJ_GEOM, f"surface_{s.name}"): float(s.mu_kinetic) for s in scene.surfaces}
+            if kinetic_friction == "explicit" else {}),
+        explicit_friction_slip_reg_mps=p.explicit_friction_slip_reg_mps,
     )
     tm.torque_limit_Nm.setflags(write=False)
     log.info("twin compiled: nq=%d nv=%d nu=%d nbody=%d ngeom=%d, dt=%.4g s, support friction %s",

@@ -61,6 +61,13 @@ struct SupportContact {
   Eigen::Vector3d normal{0.0, -1.0, 0.0};    ///< unit surface normal, pointing toward the robot
   double mu_static = 0.5;                    ///< sticking: static cone μ_s (inner pyramid μ_s/√2)
   double mu_kinetic = 0.3;                   ///< sliding: kinetic friction μ_k
+  /// A point of the surface plane (world) [m]. When finite, the contact point's normal
+  /// distance d = n·(p_c − point_m) is driven to the plane (MPC: d_{k+1} = ρ d_k,
+  /// ρ = exp(−dt / support_gap_time_constant_s); tracker: n·a_c = −k_d n·v_c − k_p d);
+  /// NaN: unknown plane, the contact keeps its observed distance (d_{k+1} = d_k, n·a_c = −k_d n·v_c).
+  Eigen::Vector3d point_m{std::numeric_limits<double>::quiet_NaN(),
+                          std::numeric_limits<double>::quiet_NaN(),
+                          std::numeric_limits<double>::quiet_NaN()};
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -104,6 +111,7 @@ struct MpcSettings {
   double foot_force_min_N = 5.0;          ///< stance normal force lower bound (β ≥ f_min / 4)
   double foot_force_max_N = 300.0;
   double support_force_max_N = 300.0;
+  double support_gap_time_constant_s = 0.1;  ///< decay of the plate's distance to its plane [s]
   double foot_ground_height_m = 0.022;    ///< foot frame height when touching the ground
   double ee_wrench_max = 1.0e3;           ///< box on the EE wrench variables [N, N·m]
   double torque_limit_fraction = 1.0;     ///< |u| ≤ fraction · effort limit of the URDF
@@ -178,6 +186,14 @@ struct TrackerSettings {
   double swing_kp_per_s2 = 400.0;
   double swing_kd_per_s = 40.0;
   double contact_kd_per_s = 20.0;         ///< stance feet: J a + J̇ v = −kd J v
+  double support_gap_kp_per_s2 = 100.0;   ///< plate normal row: n·a_c = −kd n·v_c − kp d (d: distance to the plane)
+  /// Plate normal direction force-controlled (n·λ = max(n·λ_plan, support_normal_force_min_N),
+  /// normal acceleration free) instead of kinematic (n·a_c prescribed, λ_n free).
+  bool support_normal_force_control = true;
+  double support_normal_force_min_N = 5.0;  ///< force-controlled: least normal force pressed [N]
+  /// Plan interpolation of the interval quantities (acceleration, forces, EE wrench): linear
+  /// between interval midpoints (true) or zero-order hold over each interval (false).
+  bool smooth_feedforward = true;
   // QP weights (½ w ‖r‖²).
   double w_base_acceleration = 10.0;
   double w_joint_acceleration = 1.0;

@@ -1,0 +1,33 @@
+"""Fixtures of the closed-loop tests: one selection per mode, shared by the session."""
+
+from __future__ import annotations
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def scene():
+    from ctcs.scene import load_scene
+
+    return load_scene()
+
+
+def _start(name: str, scene):
+    from ctcs.sim import SimConfig, select_start
+    from ctcs.task import preset
+
+    task = preset(name)
+    q, surface = select_start(task, scene, SimConfig())
+    return task, q, surface
+
+
+@pytest.fixture(scope="session")
+def sticking_start(scene):
+    """(task, q, surface) for paper/sticking/5/20 (20 N down on the EE)."""
+    return _start("paper/sticking/5/20", scene)
+
+
+@pytest.fixture(scope="session")
+def walking_start(scene):
+    """(task, q, surface) for paper/walking/5/20."""
+    return _start("paper/walking/5/20", scene)

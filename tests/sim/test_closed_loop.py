@@ -1,0 +1,82 @@
+"""Short closed-loop runs of the controller on the MuJoCo twin (lockstep, simulated clock).
+
+Bounds are on tracking, never on wall-clock time (timing lives in benchmarks/mpc_timing.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ctcs.sim import ClosedLoop, PlanDrop, Push, SimError
+
+pytestmark = pytest.mark.slow
+
+
+def _loop(start, scene, robot, **kw):
+    task, q, surface = start
+    return ClosedLoop(task, q_start=q, surface=surface, scene=scene, robot=robot, **kw)
+
+
+def test_sticking_holds_the_end_effector_under_load(sticking_start, scene, robot):
+    r = _loop(sticking_start, scene, robot).run(2.0)
+    assert not r.fell
+    assert r.ee_position_rmse_m < 0.010
+    assert r.support_contact_fraction >= 0.9
+    assert r.support_slip_m is not None and r.support_slip_m < 0.005
+    # The wrist sensor reads the applied load (force applied TO the EE, world axes).
+    assert r.force_rmse_N < 0.5
+    assert r.mpc_failures == 0 and r.solves == 20
+    assert r.support_friction == "static"
+
+
+def test_walking_trots_along_the_surface(walking_start, scene, robot):
+    loop = _loop(walking_start, scene, robot)
+    r = loop.run(3.0)
+    assert not r.fell
+    assert r.support_friction == "kinetic"
+    assert r.ee_position_rmse_m < 0.025
+    assert r.base_velocity_mean_error_mps is not None
+    assert abs(r.base_velocity_mean_error_mps) < 0.02
+    tr = r.trace
+    travel = tr.base_position_m[-1] - tr.base_position_m[0]
+    assert travel[0] == pytest.approx(0.3, abs=0.06)        # 0.1 m/s for 3 s along +x
+    assert r.support_contact_fraction >= 0.8
+
+
+def test_push_on_the_base_is_rejected(sticking_start, scene, robot):
+    push = Push(start_s=0.5, duration_s=0.1, force_N=(0.0, -40.0, 0.0))  # 4 N·s, away from the support
+    r = _loop(sticking_start, scene, robot, pushes=(push,)).run(2.5)
+    assert not r.fell
+    tr = r.trace
+    err = np.linalg.norm(tr.ee_position_m - tr.ee_position_ref_m, axis=1)
+    assert err[tr.t_s > 2.0].max() < 0.010   # back on target after the push
+
+
+@pytest.mark.parametrize("mode,drop_s", [("sticking", 1.0), ("walking", 0.3)])
+def test_dropped_plans_degrade_gracefully(mode, drop_s, sticking_start, walking_start, scene, robot):
+    start = sticking_start if mode == "sticking" else walking_start
+    drop = PlanDrop(start_s=0.5, duration_s=drop_s)
+    r = _loop(start, scene, robot, plan_drops=(drop,)).run(0.5 + drop_s + 1.0)
+    assert not r.fell
+    assert r.replans_dropped == round(drop_s / 0.1)
+    assert r.ee_position_rmse_m < 0.03
+
+
+def test_lockstep_is_deterministic(sticking_start, scene, robot):
+    a = _loop(sticking_start, scene, robot).run(0.3)
+    b = _loop(sticking_start, scene, robot).run(0.3)
+    assert np.array_equal(a.trace.ee_position_m, b.trace.ee_position_m)
+    assert np.array_equal(a.trace.base_velocity_mps, b.trace.base_velocity_mps)
+
+
+def test_bad_setup_is_rejected(sticking_start, scene, robot):
+    task, q, surface = sticking_start
+    with pytest.raises(SimError, match="unknown surface"):
+        ClosedLoop(task, q_start=q, surface="no_such_surface", scene=scene, robot=robot)
+    with pytest.raises(SimError, match="q_start"):
+        ClosedLoop(task, q_start=q[:10], surface=surface, scene=scene, robot=robot)
+    with pytest.raises(SimError, match="both"):
+        ClosedLoop(task, q_start=q, scene=scene, robot=robot)
+    with pytest.raises(SimError, match="push"):
+        Push(start_s=0.0, duration_s=-1.0, force_N=(0.0, 0.0, 0.0))
