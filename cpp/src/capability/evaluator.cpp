@@ -289,6 +289,7 @@ Evaluator::GradientResult Evaluator::gradients(
       bool trot;
       RowMask mask;
       Eigen::VectorXd x, y;
+      double L0;  ///< Lagrangian at q (the LP just solved)
     };
     std::vector<Item> items;
     lp::LpProblem prob;
@@ -298,40 +299,37 @@ Evaluator::GradientResult Evaluator::gradients(
       for (int l = 1; l < L; ++l) {
         const size_t idx = (static_cast<size_t>(i) * P + p) * L + l;
         if (out.exact.status[idx] != static_cast<std::int8_t>(EvalStatus::kOptimal)) continue;
-        Item it{p, l, stance, trot, RowMask{}, {}, {}};
+        Item it{p, l, stance, trot, RowMask{}, {}, {}, 0.0};
         wb.build(kin, req.task, sup, stance, trot, specs[l], it.mask, prob);
         const lp::LpResult& r = solver.solve(prob.view());
         ++solves;
         if (r.status != lp::LpStatus::kOptimal) continue;
         it.x = r.x;
         it.y = r.y;
+        it.L0 = lagrangian(prob, it.x, it.y);
         items.push_back(std::move(it));
       }
     }
-    Eigen::VectorXd dq(nv), qp(model_.nq), qm(model_.nq);
-    std::vector<double> Lp(items.size()), Lm(items.size());
+    // Forward differences of the Lagrangian along each column of Y (the pair held fixed):
+    // one assembly per θ direction instead of two; the truncation error O(h·|L''|) is
+    // ~1e-6 of a reserve, far below the prediction's own (basis-change) error.
+    Eigen::VectorXd dq(nv), qp(model_.nq);
+    std::vector<double> Lp(items.size());
     for (int k = 0; k < n_theta; ++k) {
       for (int a = 0; a < nv; ++a) dq[a] = Y(i, a * n_theta + k);
       const double scale = std::max(1.0, dq.norm());
       const double hk = h / scale;
       pinocchio::integrate(model_, q, hk * dq, qp);
-      pinocchio::integrate(model_, q, -hk * dq, qm);
       wb.prepare(qp, sup.robot_point, any_trot, kin);
       for (size_t j = 0; j < items.size(); ++j) {
         auto& it = items[j];
         wb.build(kin, req.task, sup, it.stance, it.trot, specs[it.l], it.mask, prob);
         Lp[j] = lagrangian(prob, it.x, it.y);
       }
-      wb.prepare(qm, sup.robot_point, any_trot, kin);
-      for (size_t j = 0; j < items.size(); ++j) {
-        auto& it = items[j];
-        wb.build(kin, req.task, sup, it.stance, it.trot, specs[it.l], it.mask, prob);
-        Lm[j] = lagrangian(prob, it.x, it.y);
-      }
       for (size_t j = 0; j < items.size(); ++j) {
         const auto& it = items[j];
         const size_t g = ((static_cast<size_t>(i) * P + it.p) * L + it.l) * n_theta + k;
-        out.grad[g] = -(Lp[j] - Lm[j]) / (2.0 * hk);
+        out.grad[g] = -(Lp[j] - it.L0) / hk;
       }
     }
   });

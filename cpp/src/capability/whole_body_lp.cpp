@@ -19,6 +19,7 @@ constexpr const char* kSupportFrames[2] = {"plate_face", "plate_edge"};
 constexpr double kInf = lp::kInf;
 constexpr int kFootCols = 5;
 constexpr double kOmegaBound_radps = 10.0;  // |ω| per axis in reach LPs (never binding in practice)
+constexpr double kRateBoundSlack = 1e-4;     // relative slack of the arm rate column bounds (see build)
 
 pinocchio::FrameIndex frame(const pinocchio::Model& m, const std::string& name) {
   if (!m.existFrame(name)) throw std::invalid_argument("model lacks frame '" + name + "'");
@@ -265,7 +266,11 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
     for (int a = 0; a < 7; ++a) {
       Q(arm_v_[a] - 6, arm_col + a) = 1.0;
       Q(arm_v_[a] - 6, arm_col + 7 + a) = -1.0;
-      hi[arm_col + a] = hi[arm_col + 7 + a] = qd_max_[arm_v_[a] - 6];
+      // |q̇| ≤ q̇_max is implied by the torque–speed envelope rows (u = 0 at q̇ = q̇_max); a
+      // column bound at exactly q̇_max would coincide with them there (a structurally
+      // degenerate vertex at every unloaded joint at full speed), so it is relaxed by
+      // kRateBoundSlack and only keeps the split columns bounded.
+      hi[arm_col + a] = hi[arm_col + 7 + a] = qd_max_[arm_v_[a] - 6] * (1.0 + kRateBoundSlack);
     }
     c.segment(arm_col, 14).setConstant(limits_.epsilon_velocity);
   }
@@ -384,6 +389,13 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
     ++r;
   }
   // Torque–speed envelope |u_k| + (u_max/q̇_max)|q̇_k| ≤ u_max and position horizon.
+  // Each envelope row's bound gets its own tiny generic slack (the base rows' Charnes device):
+  // where u_k cannot move (an arm joint in a four-foot stance) the ±u rows are parallel and
+  // would otherwise be active together at full speed.
+  int env_row = 0;
+  auto env_slack = [&]() {
+    return limits_.rhs_perturbation_N * (1.0 + std::fmod(0.7548776662466927 * (++env_row + 6), 1.0));
+  };
   for (int k = 0; k < na; ++k) {
     const double cgain = u_max_[k] / qd_max_[k];
     const Eigen::RowVectorXd Gj = G.row(6 + k);
@@ -393,11 +405,11 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
       // +u: −G_j x ≤ cap − u0;  −u: G_j x ≤ cap + u0
       out.A.row(r) = -Gj;
       out.row_lo[r] = -kInf;
-      out.row_hi[r] = cap - u0[k];
+      out.row_hi[r] = cap - u0[k] + env_slack();
       ++r;
       out.A.row(r) = Gj;
       out.row_lo[r] = -kInf;
-      out.row_hi[r] = cap + u0[k];
+      out.row_hi[r] = cap + u0[k] + env_slack();
       ++r;
       const double qd_lo = (q_lo_[k] - kin.q[k + 7]) / task.tau_s;
       const double qd_hi = (q_hi_[k] - kin.q[k + 7]) / task.tau_s;
@@ -407,7 +419,7 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
         for (int s2 : {1, -1}) {
           out.A.row(r) = -s1 * Gj + s2 * cgain * Q.row(k);
           out.row_lo[r] = -kInf;
-          out.row_hi[r] = u_max_[k] - s1 * u0[k] - s2 * cgain * qd0[k];
+          out.row_hi[r] = u_max_[k] - s1 * u0[k] - s2 * cgain * qd0[k] + env_slack();
           ++r;
         }
     }

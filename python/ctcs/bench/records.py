@@ -31,6 +31,8 @@ class MethodRecord:
     lp_solves: int
     d1: int
     capabilities: dict[str, float | None] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)       #: per-stage counts of the method
+    timings_s: dict[str, float] = field(default_factory=dict)  #: per-stage wall times [s]
 
     @classmethod
     def from_result(cls, res: SelectionResult) -> MethodRecord:
@@ -47,6 +49,8 @@ class MethodRecord:
             d1=int(res.counts["d1"]),
             capabilities={k: (None if v is None else float(v))
                           for k, v in res.capabilities.items()},
+            counts={k: int(v) for k, v in res.counts.items()},
+            timings_s={k: float(v) for k, v in res.timings_s.items()},
         )
 
     def selection(self) -> tuple[Any, ...]:
@@ -60,13 +64,15 @@ class MethodRecord:
             "surface": self.surface, "candidate_index": self.candidate_index,
             "runtime_s": self.runtime_s, "exact_evaluations": self.exact_evaluations,
             "lp_solves": self.lp_solves, "d1": self.d1, "capabilities": dict(self.capabilities),
+            "counts": dict(self.counts), "timings_s": dict(self.timings_s),
         }
 
     @classmethod
     def from_dict(cls, method: str, d: dict[str, Any]) -> MethodRecord:
         return cls(method=method, **{k: d[k] for k in (
             "status", "certified", "objective", "surface", "candidate_index", "runtime_s",
-            "exact_evaluations", "lp_solves", "d1", "capabilities")})
+            "exact_evaluations", "lp_solves", "d1", "capabilities")},
+                   counts=dict(d.get("counts", {})), timings_s=dict(d.get("timings_s", {})))
 
 
 @dataclass(frozen=True)

@@ -286,6 +286,9 @@ class Ctcs:
         return exact[np.argsort(-J, kind="stable")]
 
     def _cross_anchor(self, groups: list[Group], feats: dict[int, tuple[np.ndarray, np.ndarray]]) -> None:
+        """Members (not yet exact) within Δ_grp of another group's anchor on their surface are
+        predicted from that anchor too; a capability disagreement over ε_× → exact evaluation.
+        Vectorised per anchor: one batched prediction of all its foreign neighbours."""
         c, cfg = self.cond, self.cfg
         anchors = [(gid, g) for gid, g in enumerate(groups) if g.anchor is not None]
         for s, (idx, X) in feats.items():
@@ -293,25 +296,28 @@ class Ctcs:
             if len(mine) < 2:
                 continue
             pos = {int(i): k for k, i in enumerate(idx)}
-            AX = np.array([X[pos[g.anchor.index]] for _, g in mine])
-            todo = idx[~c.store.have[idx] & (self.owner[idx] >= 0)]
+            todo_mask = ~c.store.have[idx] & (self.owner[idx] >= 0)
+            todo = idx[todo_mask]
             if len(todo) == 0:
                 continue
-            D = cdist(X[[pos[int(i)] for i in todo]], AX)
-            recheck: list[int] = []
-            for k, i in enumerate(todo):
-                near = np.flatnonzero(D[k] <= cfg.delta_grp)
-                own = self.owner[i]
-                others = [mine[a][1] for a in near if mine[a][0] != own]
-                if not others:
+            AX = np.array([X[pos[g.anchor.index]] for _, g in mine])
+            D = cdist(X[todo_mask], AX)                       # (n_todo, A)
+            gids = np.array([gid for gid, _ in mine])
+            foreign = (D <= cfg.delta_grp) & (self.owner[todo][:, None] != gids[None, :])
+            checked = foreign.any(axis=1)
+            self.stats.counts["cross_anchor_checks"] += int(checked.sum())
+            if not checked.any():
+                continue
+            xi_own = c.capabilities_of(self.pred_status[todo], self.pred_value[todo])[:, self.cap_cols]
+            disagree = np.zeros(len(todo), dtype=bool)
+            for a, (_, g) in enumerate(mine):
+                rows = np.flatnonzero(foreign[:, a] & ~disagree)
+                if len(rows) == 0:
                     continue
-                self.stats.counts["cross_anchor_checks"] += 1
-                xi_own = c.capabilities_of(self.pred_status[[i]], self.pred_value[[i]])[:, self.cap_cols][0]
-                for g in others:
-                    xi_o = self._xi_pred(g.anchor, np.array([i]))[0]
-                    if np.any(np.nan_to_num(np.abs(xi_o - xi_own)) > self.eps_x):
-                        recheck.append(int(i))
-                        break
-            if recheck:
-                c.exact(np.array(recheck))
+                xi_o = self._xi_pred(g.anchor, todo[rows])
+                bad = np.any(np.nan_to_num(np.abs(xi_o - xi_own[rows])) > self.eps_x, axis=1)
+                disagree[rows[bad]] = True
+            recheck = todo[disagree]
+            if len(recheck):
+                c.exact(recheck)
                 self.stats.counts["cross_anchor_reevaluations"] += len(recheck)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
-from scipy.spatial.distance import pdist, squareform
+from scipy.spatial.distance import pdist
 
 from ctcs.candidates import THETA_SIZE
 
@@ -29,7 +29,10 @@ def features(theta: np.ndarray, J_c: np.ndarray, W_theta: dict[str, float], w_J:
     """(N, 19 + 3·nv) features whose Euclidean distances are d. theta (N, 19), J_c (N, 3, nv)."""
     th = np.asarray(theta, dtype=float) * np.sqrt(theta_weights(W_theta))
     jc = np.sqrt(float(w_J)) * np.asarray(J_c, dtype=float).reshape(len(th), -1)
-    return np.hstack([th, jc])
+    # Columns of J_c that vanish for every candidate (joints that cannot move the support
+    # point, e.g. the legs for a trunk-mounted plate) add nothing to any distance: drop them.
+    keep = np.any(jc != 0.0, axis=0)
+    return np.hstack([th, jc[:, keep]])
 
 
 def complete_linkage_groups(X: np.ndarray, max_diameter: float) -> list[np.ndarray]:
@@ -47,9 +50,19 @@ def complete_linkage_groups(X: np.ndarray, max_diameter: float) -> list[np.ndarr
     return groups
 
 
+def pairwise_distances(X: np.ndarray) -> np.ndarray:
+    """Euclidean distance matrix (n, n) of the rows of X (Gram form; exact zeros on the
+    diagonal, negatives from round-off clipped)."""
+    X = np.asarray(X, dtype=float)
+    sq = np.einsum("ij,ij->i", X, X)
+    D2 = sq[:, None] + sq[None, :] - 2.0 * (X @ X.T)
+    np.fill_diagonal(D2, 0.0)
+    return np.sqrt(np.maximum(D2, 0.0))
+
+
 def dmax_order(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Members ordered by d_max (largest distance to the other members), ascending, and the
     pairwise distance matrix (n, n)."""
-    D = squareform(pdist(X)) if len(X) > 1 else np.zeros((len(X), len(X)))
+    D = pairwise_distances(X) if len(X) else np.zeros((0, 0))
     dmax = D.max(axis=1) if len(X) else np.zeros(0)
     return np.argsort(dmax, kind="stable"), D

@@ -83,7 +83,7 @@ class Evaluator {
                               const LpPair& pair, double h = 1e-6) const;
 
   /// Gradients of every directional reserve with respect to the realization coordinates θ:
-  /// dt*/dθ_k = −(d/ds) L(q ⊕ s Y_k) at the optimal pair held fixed (central differences of the
+  /// dt*/dθ_k = −(d/ds) L(q ⊕ s Y_k) at the optimal pair held fixed (forward differences of the
   /// assembled data, row set frozen at q). Y: (N, nv·nθ) row-major per candidate (nv, nθ).
   /// Returns (N, P, L, nθ); entries of non-optimal LPs (incl. capped: t at its cap does not
   /// move to first order) are 0. The exact values/statuses are recomputed and returned too.
