@@ -1,0 +1,332 @@
+"""End to end: `ctcs up --twin` (twin, Go2 bridge, NERO bridge, controller as separate
+processes on loopback; zenoh on a test-chosen port, CAN over udp_multicast on a
+test-chosen port) driven by a separate zenoh client, as a user would.
+
+The tests of this module share one stack and run in file order: select query → bad input
+→ task (the robot takes the selected support and holds) → changed task (reselection) →
+estop → state stream cut (twin paused: watchdogs) → clean exit of every process.
+
+Timing: nothing is asserted on durations; every wait has a generous timeout. The
+watchdog limits in the test config are raised from 50 ms to 1 s (a loaded 2-core CI
+machine stalls Python processes for tens of ms); the 50 ms defaults are exercised by
+tests/firmware_bridge.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+
+ROOT = Path(__file__).resolve().parents[2]
+TASK_A = "paper/sticking/5/20"
+TASK_B = "paper/sticking/5/50"
+
+
+def _free_port(kind: int) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class StatusWatch:
+    """Keeps every status publication (thread-safe) and waits for conditions on them."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self.messages: list[Any] = []
+        self.errors = 0
+
+    def on_status(self, msg: Any) -> None:
+        with self._cond:
+            self.messages.append(msg)
+            self._cond.notify_all()
+
+    def on_error(self, _err: Any) -> None:
+        with self._cond:
+            self.errors += 1
+
+    @property
+    def latest(self) -> Any:
+        with self._cond:
+            return self.messages[-1] if self.messages else None
+
+    def count(self) -> int:
+        with self._cond:
+            return len(self.messages)
+
+    def wait_for(self, pred, timeout_s: float, what: str) -> Any:
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while True:
+                if self.messages and pred(self.messages[-1].status):
+                    return self.messages[-1]
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    last = self.messages[-1].status if self.messages else None
+                    raise AssertionError(f"timed out waiting for {what}; last status: "
+                                         f"{json.dumps(last)[:3000]}")
+                self._cond.wait(min(left, 0.5))
+
+
+class AckWatch:
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self.replies: list[Any] = []
+
+    def on_ack(self, reply: Any) -> None:
+        with self._cond:
+            self.replies.append(reply)
+            self._cond.notify_all()
+
+    def wait(self, pred, timeout_s: float) -> Any:
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while True:
+                for r in self.replies:
+                    if pred(r):
+                        return r
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise AssertionError("timed out waiting for an ack")
+                self._cond.wait(min(left, 0.5))
+
+
+class Stack:
+    def __init__(self, tmp: Path) -> None:
+        from firmware_bridge.remote import RemoteClient
+        from firmware_bridge.transports import ZenohConfig, open_session
+
+        self.robot = f"e2e-{uuid.uuid4().hex[:8]}"
+        self.port = _free_port(socket.SOCK_STREAM)
+        self.can_port = _free_port(socket.SOCK_DGRAM)
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        raw = yaml.safe_load((ROOT / "configs" / "onboard.yaml").read_text())
+        for name in ("go2", "nero"):
+            raw["bridge"][name]["stale_after_s"] = 1.0
+        raw["bridge"]["go2"]["command_timeout_s"] = 1.0
+        raw["controller"]["state_timeout_s"] = 1.0
+        self.config = tmp / "onboard.yaml"
+        self.config.write_text(yaml.safe_dump(raw))
+        self.stderr_path = tmp / "up.stderr"
+        self._stderr = open(self.stderr_path, "wb")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "ctcs.cli.main", "up", "--robot", self.robot, "--twin",
+             "--zenoh-endpoint", self.endpoint, "--can-port", str(self.can_port),
+             "--config", str(self.config), "--json"],
+            stdout=subprocess.PIPE, stderr=self._stderr, env=env)
+        time.sleep(1.0)  # the twin binds the endpoint first
+        self.session = None
+        for _ in range(60):
+            try:
+                self.session = open_session(ZenohConfig(
+                    listen_endpoints=("tcp/127.0.0.1:0",), connect_endpoints=(self.endpoint,)))
+                break
+            except Exception:  # noqa: BLE001 - the endpoint is not up yet
+                time.sleep(0.5)
+        assert self.session is not None, "cannot connect to the stack"
+        self.client = RemoteClient(self.session, self.robot)
+        self.status = StatusWatch()
+        self.acks = AckWatch()
+        self.client.subscribe_status(self.status.on_status, self.status.on_error)
+        self.client.subscribe_acks(self.acks.on_ack)
+
+    def children(self) -> dict[str, int]:
+        """name -> pid of the `ctcs up` children (from /proc)."""
+        out: dict[str, int] = {}
+        path = Path(f"/proc/{self.proc.pid}/task/{self.proc.pid}/children")
+        for pid in path.read_text().split():
+            try:
+                argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            words = [a.decode() for a in argv]
+            if "twin" in words:
+                out["twin"] = int(pid)
+            elif "bridge" in words:
+                out["bridge-" + words[words.index("bridge") + 1]] = int(pid)
+            elif "controller" in words:
+                out["controller"] = int(pid)
+        return out
+
+    def put_task(self, preset_name: str, timeout_s: float = 120.0) -> Any:
+        from ctcs.task import preset
+
+        rid = uuid.uuid4().hex[:12]
+        self.client.put_task(preset(preset_name).to_dict(), request_id=rid)
+        return self.acks.wait(lambda r: r.request_id == rid, timeout_s)
+
+    def stderr_tail(self) -> str:
+        self._stderr.flush()
+        lines = self.stderr_path.read_text(errors="replace").splitlines()
+        return "\n".join(l for l in lines if "no valid LowCmd_" not in l)[-6000:]
+
+    def stop(self, timeout_s: float = 60.0) -> tuple[int, str]:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            out, _ = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, _ = self.proc.communicate()
+        return self.proc.returncode, out.decode()
+
+    def close(self) -> None:
+        try:
+            self.client.close()
+            self.session.close()
+        finally:
+            if self.proc.poll() is None:
+                for pid in self.children().values():
+                    try:
+                        os.kill(pid, signal.SIGCONT)
+                    except OSError:
+                        pass
+                self.stop()
+            self._stderr.close()
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    s = Stack(tmp_path_factory.mktemp("stack"))
+    try:
+        s.status.wait_for(lambda st: st["mode"] == "standing", 150.0, "the stack standing")
+        assert s.client.wait_for_server(30.0)
+        yield s
+    except BaseException:
+        sys.stderr.write(s.stderr_tail() + "\n")
+        raise
+    finally:
+        s.close()
+
+
+def test_select_query_from_a_separate_client(stack):
+    from ctcs.scene import load_scene
+    from ctcs.task import preset
+
+    before = stack.status.count()
+    result = stack.client.select(preset(TASK_A).to_dict(), timeout_s=120.0)
+    assert result["status"] == "selected"
+    assert result["surface"] in load_scene().names
+    q = result["candidate"]["q"]
+    assert len(q) == 26 and all(isinstance(x, float) for x in q)
+    assert result["selection_s"] > 0
+    # the controller kept publishing status while it selected
+    stack.status.wait_for(lambda st: True, 5.0, "status")
+    assert stack.status.count() > before
+
+
+def test_bad_input_gets_error_replies_and_the_controller_keeps_running(stack):
+    from ctcs.task import preset
+    from firmware_bridge.remote.messages import MAX_PAYLOAD_BYTES
+
+    task = preset(TASK_A).to_dict()
+    good = {"schema": "ctcs.remote/1", "kind": "select", "task": task}
+    cases = {
+        "malformed_json": b'{"schema": "ctcs.remote/1", "kind": "select", "task": {',
+        "bad_schema": json.dumps({**good, "schema": "ctcs.remote/99"}).encode(),
+        "non_finite": json.dumps(good).replace('"ee_wrench": [', '"ee_wrench": [NaN, ').encode(),
+        "too_large": json.dumps({**good, "pad": "x" * (MAX_PAYLOAD_BYTES + 10)}).encode(),
+        "rejected": json.dumps({**good, "task": {**task, "mode": "flying"}}).encode(),
+    }
+    for code, payload in cases.items():
+        reply = stack.client.query_raw(payload, timeout_s=30.0)
+        assert not reply.ok and reply.code == code, (code, reply.document)
+    # a malformed task put gets an error ack, and the robot keeps standing
+    stack.client.put_raw(stack.client.keys.task, b"\xff\xfe not json")
+    bad = stack.acks.wait(lambda r: not r.ok and r.document.get("for") == "task", 30.0)
+    assert bad.code == "bad_encoding"
+    seq0 = stack.status.latest.seq
+    stack.status.wait_for(lambda st: st["mode"] == "standing", 10.0, "still standing")
+    time.sleep(0.5)
+    assert stack.status.latest.seq > seq0
+    assert stack.status.errors == 0
+    # nothing was lost: a valid query still works
+    assert stack.client.select(task, timeout_s=120.0)["status"] == "selected"
+
+
+def test_task_takes_the_selected_support_and_holds(stack):
+    ack = stack.put_task(TASK_A)
+    assert ack.ok, ack.document
+    surface = ack.result["surface"]
+    seq = ack.result["task_seq"]
+    st = stack.status.wait_for(lambda s: s["task_seq"] == seq and s["mode"] == "tracking",
+                               30.0, "tracking the new task").status
+    assert st["surface"] == surface
+    time.sleep(3.0)  # hold
+    st = stack.status.wait_for(lambda s: "tracking" in s, 10.0, "tracking errors").status
+    assert st["mode"] == "tracking" and st["surface"] == surface, st
+    tr = st["tracking"]
+    assert tr["base_height_m"] > 0.2, tr                 # up, not on its belly
+    assert tr["base_position_error_m"] < 0.05, tr        # at the selected stance
+    assert all(tr["stance"]), tr                          # four feet down
+    assert st["solve"]["solves"] > 0
+
+
+def test_changed_task_triggers_reselection(stack):
+    before = stack.status.latest.status["task_seq"]
+    ack = stack.put_task(TASK_B)
+    assert ack.ok, ack.document
+    assert ack.result["task_seq"] == before + 1
+    assert ack.result["reselection_s"] > 0
+    st = stack.status.wait_for(
+        lambda s: s["task_seq"] == before + 1 and s["mode"] == "tracking", 30.0,
+        "tracking the changed task").status
+    assert st["surface"] == ack.result["surface"]
+    assert st["task"]["ee_wrench"][2] == pytest.approx(-50.0)
+    assert st["reselection_s"]["count"] == 2
+    time.sleep(2.0)
+    st = stack.status.latest.status
+    assert st["mode"] == "tracking" and st["tracking"]["base_height_m"] > 0.2, st
+
+
+def test_estop_stops_it(stack):
+    rid = uuid.uuid4().hex[:12]
+    stack.client.estop("e2e test", request_id=rid)
+    ack = stack.acks.wait(lambda r: r.request_id == rid, 30.0)
+    assert ack.ok and ack.result["estop"] is True
+    st = stack.status.wait_for(lambda s: s["mode"] == "estop", 10.0, "estop").status
+    assert st["estop"]["active"] is True
+    refused = stack.put_task(TASK_A, timeout_s=30.0)
+    assert not refused.ok and refused.code == "estop_latched"
+    stack.status.wait_for(
+        lambda s: s["watchdog"]["bridges"].get("nero", {}).get("counters", {})
+        .get("commands", {}).get("estop", 0) > 0, 10.0, "the arm bridge got the stop")
+
+
+def test_cutting_the_state_stream_trips_the_watchdogs(stack):
+    twin = stack.children()["twin"]
+    os.kill(twin, signal.SIGSTOP)
+    try:
+        st = stack.status.wait_for(
+            lambda s: not s["watchdog"]["state_fresh"]
+            and s["watchdog"]["bridges"]["go2"]["stale"]
+            and s["watchdog"]["bridges"]["nero"]["stale"], 30.0, "watchdogs tripped").status
+        go2 = st["watchdog"]["bridges"]["go2"]["counters"]
+        assert go2["watchdog_trips"] >= 1 and go2["damping_sent"] > 0
+        assert st["watchdog"]["bridges"]["nero"]["counters"]["stop_sent"] > 0
+    finally:
+        os.kill(twin, signal.SIGCONT)
+    stack.status.wait_for(lambda s: s["watchdog"]["state_fresh"], 30.0, "state back")
+
+
+def test_every_process_exits_cleanly(stack):
+    rc, out = stack.stop()
+    doc = json.loads(out)
+    assert rc == 0, (doc, stack.stderr_tail())
+    assert doc["status"] == "ok" and doc["stopped_by"] == "signal"
+    names = {c["name"]: c["returncode"] for c in doc["children"]}
+    assert names == {"twin": 0, "bridge-go2": 0, "bridge-nero": 0, "controller": 0}
