@@ -19,7 +19,7 @@ log = logging.getLogger(__name__)
 DEMO_SCHEMA = "ctcs.demo/1"
 DEMO_TASKS = ("paper/sticking/2/30", "paper/walking/2/30")
 DEMO_METHODS = ("ctcs", "exhaustive")
-DEMO_CANDIDATES_PER_SURFACE = 300
+DEMO_CANDIDATES_PER_SURFACE = 1000  #: the acceptance bench's density (CTCS's fixed costs dominate below ~500)
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,6 +11,8 @@ import argparse
 import json
 import sys
 
+from ctcs.bench.demo import DEMO_CANDIDATES_PER_SURFACE
+
 
 class DemoCliError(ValueError):
     """Bad input: printed as one line by the ``ctcs`` entry point (exit 2)."""
@@ -23,8 +25,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description="On the embedded default scene: CTCS vs Exhaustive on paper/sticking/2/30 "
         "and paper/walking/2/30 (same candidates per task); prints surface, objective, "
         "capabilities, runtime, speedup and agreement, and writes demo.png.")
-    p.add_argument("--candidates-per-surface", metavar="N", default="300",
-                   help="candidates per surface (default 300)")
+    p.add_argument("--candidates-per-surface", metavar="N",
+                   default=str(DEMO_CANDIDATES_PER_SURFACE),
+                   help=f"candidates per surface (default {DEMO_CANDIDATES_PER_SURFACE})")
     p.add_argument("--seed", metavar="S", default="0",
                    help="candidate seed, integer >= 0 (default 0)")
     p.add_argument("--out", metavar="DIR", default="out/demo",
