@@ -40,6 +40,7 @@ mpc:
   ee_wrench_max: 1000.0                   # box on each EE wrench component [N, N·m]
   torque_limit_fraction: 1.0              # |u| ≤ fraction · URDF effort limit
   support_gap_time_constant_s: 0.1        # plate–plane distance d_{k+1} = exp(−dt/τ) d_k (closes a lost contact)
+  support_force_min_N: 5.0                # least support normal force of a plan, and of the tracker's force-controlled normal
   ipopt:
     tol: 1.0e-4
     constr_viol_tol_N: 1.0e-4             # rows in N, m, rad and torque/limit (docs/controller.md)
@@ -72,10 +73,9 @@ tracker:
   swing_kd_per_s: 40.0
   contact_kd_per_s: 20.0        # stance contacts: J a + J̇ v = −kd J v
   support_gap_kp_per_s2: 100.0  # kinematic plate normal: n·a_c = −kd n·v_c − kp d, d = distance to the plane [m]
-  # Plate normal force-controlled: n·λ = max(planned n·λ, support_normal_force_min_N), the normal
+  # Plate normal force-controlled: n·λ = max(planned n·λ, mpc.support_force_min_N), the normal
   # acceleration left to the dynamics (the robot leans on the surface); false: kinematic row above.
   support_normal_force_control: true
-  support_normal_force_min_N: 5.0
   smooth_feedforward: true      # plan accelerations/forces: linear between interval midpoints (false: hold per 50 ms interval)
   # QP weights (½ w ‖r‖²).
   w_base_acceleration: 10.0

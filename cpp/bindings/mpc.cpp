@@ -97,6 +97,7 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("w_foot_force_per_N2", &MpcSettings::w_foot_force_per_N2)
       .def_readwrite("w_support_force_per_N2", &MpcSettings::w_support_force_per_N2)
       .def_readwrite("support_gap_time_constant_s", &MpcSettings::support_gap_time_constant_s)
+      .def_readwrite("support_force_min_N", &MpcSettings::support_force_min_N)
       .def_readwrite("mu_ground", &MpcSettings::mu_ground)
       .def_readwrite("foot_force_min_N", &MpcSettings::foot_force_min_N)
       .def_readwrite("foot_force_max_N", &MpcSettings::foot_force_max_N)

@@ -196,7 +196,7 @@ def test_tracker_without_plan_and_bad_input(robot, make_tracker, make_mpc):
 
 
 @pytest.mark.parametrize("force_control", [True, False])
-def test_plate_normal_force_or_kinematic_row(robot, make_mpc, make_tracker, force_control):
+def test_plate_normal_force_or_kinematic_row(robot, cfg, make_mpc, make_tracker, force_control):
     """Force-controlled plate normal: the QP's normal force is the plan's (at least the
     configured minimum); kinematic: the plate's normal acceleration row holds instead."""
     q0 = robot.nominal_stand
@@ -209,7 +209,7 @@ def test_plate_normal_force_or_kinematic_row(robot, make_mpc, make_tracker, forc
     assert cmd.status == "optimal"
     n = np.asarray(WALL["support_normal"], dtype=float)
     lam_n = float(n @ trk.last_qp.support_force)
-    planned = max(float(n @ plan.support_force[0]), 5.0)
+    planned = max(float(n @ plan.support_force[0]), cfg.mpc.support_force_min_N)
     if force_control:
         assert lam_n == pytest.approx(planned, abs=1e-4)
     else:

@@ -21,8 +21,9 @@ def _loop(start, scene, robot, **kw):
 def test_sticking_holds_the_end_effector_under_load(sticking_start, scene, robot):
     r = _loop(sticking_start, scene, robot).run(2.0)
     assert not r.fell
-    assert r.ee_position_rmse_m < 0.010
-    assert r.support_contact_fraction >= 0.9
+    assert r.ee_position_rmse_m < 0.005
+    assert r.support_contact_fraction >= 0.95
+    assert r.support_normal_force_mean_N > 1.0       # it leans on the support
     assert r.support_slip_m is not None and r.support_slip_m < 0.005
     # The wrist sensor reads the applied load (force applied TO the EE, world axes).
     assert r.force_rmse_N < 0.5
@@ -35,13 +36,14 @@ def test_walking_trots_along_the_surface(walking_start, scene, robot):
     r = loop.run(3.0)
     assert not r.fell
     assert r.support_friction == "kinetic"
-    assert r.ee_position_rmse_m < 0.025
+    assert r.ee_position_rmse_m < 0.020
     assert r.base_velocity_mean_error_mps is not None
-    assert abs(r.base_velocity_mean_error_mps) < 0.02
+    assert abs(r.base_velocity_mean_error_mps) < 0.01
     tr = r.trace
     travel = tr.base_position_m[-1] - tr.base_position_m[0]
-    assert travel[0] == pytest.approx(0.3, abs=0.06)        # 0.1 m/s for 3 s along +x
-    assert r.support_contact_fraction >= 0.8
+    assert travel[0] == pytest.approx(0.3, abs=0.03)        # 0.1 m/s for 3 s along +x
+    assert r.support_contact_fraction >= 0.95               # the plate slides along the wall
+    assert r.support_normal_force_mean_N > 5.0
 
 
 def test_push_on_the_base_is_rejected(sticking_start, scene, robot):
@@ -51,6 +53,17 @@ def test_push_on_the_base_is_rejected(sticking_start, scene, robot):
     tr = r.trace
     err = np.linalg.norm(tr.ee_position_m - tr.ee_position_ref_m, axis=1)
     assert err[tr.t_s > 2.0].max() < 0.010   # back on target after the push
+
+
+def test_push_while_walking_is_rejected(walking_start, scene, robot):
+    push = Push(start_s=1.0, duration_s=0.1, force_N=(0.0, -30.0, 0.0))  # off the wall
+    r = _loop(walking_start, scene, robot, pushes=(push,)).run(2.5)
+    assert not r.fell
+    tr = r.trace
+    late = tr.t_s > 2.0
+    err = np.linalg.norm(tr.ee_position_m - tr.ee_position_ref_m, axis=1)
+    assert err[late].max() < 0.02
+    assert np.mean(tr.support_normal_force_N[late] > 1.0) > 0.9  # back on the wall
 
 
 @pytest.mark.parametrize("mode,drop_s", [("sticking", 1.0), ("walking", 0.3)])

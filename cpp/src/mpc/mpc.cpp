@@ -417,6 +417,9 @@ void Mpc::Impl::validate_settings() const {
   require(s.foot_force_min_N >= 0 && s.foot_force_min_N < s.foot_force_max_N,
           "MpcSettings: need 0 <= foot_force_min_N < foot_force_max_N");
   require(s.support_force_max_N > 0, "MpcSettings.support_force_max_N must be > 0");
+  require(std::isfinite(s.support_force_min_N) && s.support_force_min_N >= 0 &&
+              s.support_force_min_N < s.support_force_max_N,
+          "MpcSettings.support_force_min_N must be in [0, support_force_max_N)");
   require(std::isfinite(s.support_gap_time_constant_s) && s.support_gap_time_constant_s > 0,
           "MpcSettings.support_gap_time_constant_s must be > 0");
   require(s.ee_wrench_max > 0, "MpcSettings.ee_wrench_max must be > 0");
@@ -598,8 +601,16 @@ void Mpc::Impl::prepare() {
     }
     xl.segment<4>(b + kBp).setZero();
     xu.segment<4>(b + kBp).setZero();
-    if (mode == SupportMode::kSticking) xu.segment<4>(b + kBp).setConstant(0.25 * s.support_force_max_N);
-    if (mode == SupportMode::kSliding) xu[b + kBp] = s.support_force_max_N;
+    // The support normal force is λ_n = Σ β^c (sticking: every edge has unit normal part) or β^c_0
+    // (sliding): bounded to [support_force_min_N, support_force_max_N] (a plan always leans).
+    if (mode == SupportMode::kSticking) {
+      xl.segment<4>(b + kBp).setConstant(0.25 * s.support_force_min_N);
+      xu.segment<4>(b + kBp).setConstant(0.25 * s.support_force_max_N);
+    }
+    if (mode == SupportMode::kSliding) {
+      xl[b + kBp] = s.support_force_min_N;
+      xu[b + kBp] = s.support_force_max_N;
+    }
     xl.segment<6>(b + kW).setConstant(-s.ee_wrench_max);
     xu.segment<6>(b + kW).setConstant(s.ee_wrench_max);
     for (int j = 0; j < kNumMotors; ++j) {  // joint limits, widened to contain the observation

@@ -14,6 +14,7 @@ import argparse
 import json
 import logging
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -123,6 +124,10 @@ def _text(d: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.video and "mujoco" not in sys.modules:
+        # Offscreen rendering needs a GL backend; EGL works headless. It must be chosen before
+        # MuJoCo is first imported (an explicit MUJOCO_GL wins).
+        os.environ.setdefault("MUJOCO_GL", "egl")
     from ctcs.scene import load_scene
     from ctcs.sim import SimConfig, run_sim
     from ctcs.task import TaskSpec, preset

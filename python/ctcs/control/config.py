@@ -133,6 +133,7 @@ class MpcConfig:
     ee_wrench_max: float
     torque_limit_fraction: float
     support_gap_time_constant_s: float
+    support_force_min_N: float
     ipopt: IpoptConfig
 
     @property
@@ -157,7 +158,6 @@ class TrackerConfig:
     contact_kd_per_s: float
     support_gap_kp_per_s2: float
     support_normal_force_control: bool
-    support_normal_force_min_N: float
     smooth_feedforward: bool
     w_base_acceleration: float
     w_joint_acceleration: float
@@ -214,6 +214,7 @@ class ControllerConfig:
         s.ee_wrench_max = self.mpc.ee_wrench_max
         s.torque_limit_fraction = self.mpc.torque_limit_fraction
         s.support_gap_time_constant_s = self.mpc.support_gap_time_constant_s
+        s.support_force_min_N = self.mpc.support_force_min_N
         ip = self.mpc.ipopt
         s.ipopt_tol = ip.tol
         s.ipopt_constr_viol_tol_N = ip.constr_viol_tol_N
@@ -239,6 +240,7 @@ class ControllerConfig:
             setattr(s, k, v)
         for f in fields(TrackerConfig):
             setattr(s, f.name, getattr(self.tracker, f.name))
+        s.support_normal_force_min_N = self.mpc.support_force_min_N  # one value for both layers
         s.swing_height_m = self.gait.swing_height_m
         s.step_length_max_m = self.gait.step_length_max_m
         return s

@@ -10,6 +10,7 @@ The loop (MuJoCo, the compiled controller) is imported on first use, so that imp
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
 from ctcs.sim.config import SimConfig, SimConfigError
@@ -22,7 +23,9 @@ __all__ = ["SimConfig", "SimConfigError", *_LOOP_NAMES]
 
 def __getattr__(name: str) -> Any:
     if name in _LOOP_NAMES:
-        from ctcs.sim import loop
-
+        try:
+            loop = importlib.import_module("ctcs.sim.loop")
+        except AttributeError as e:  # would be reported as a missing name of ctcs.sim otherwise
+            raise ImportError(f"ctcs.sim.loop failed to import: {e}") from e
         return getattr(loop, name)
     raise AttributeError(f"module 'ctcs.sim' has no attribute {name!r}")

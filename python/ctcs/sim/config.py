@@ -48,8 +48,12 @@ class SimConfig:
     resolve_start_penetration: bool = True
     #: How the twin's plate touches the support: "pad" — a domed pad whose apex is the
     #: surface's robot point (plate_face or plate_edge), i.e. the point contact the LP and the
-    #: controller model; "box" — the flat plate box (a tilted plate then touches with a corner).
-    plate_contact: str = "pad"
+    #: controller model; "box" — the flat plate box (against a large plane a tilted plate then
+    #: touches with one corner); "auto" — the box against bars (a 4 cm bar is narrower than the
+    #: 10 cm plate: their contact is the bar's line on the flat face, wherever on the plate it
+    #: lies, while a pad would put it at plate_face even when the selection puts that point
+    #: within millimetres of the bar's edge), the pad against walls and table tops.
+    plate_contact: str = "auto"
     #: Walking (μ_kinetic) tasks: "explicit" — Coulomb friction μ_k f_n against the slip applied
     #: by the twin (the solver's cone makes a sliding plate hop off the surface); "solver".
     kinetic_friction: str = "explicit"
@@ -71,8 +75,8 @@ class SimConfig:
                 raise SimConfigError(f"{name}: must be an integer >= 1, got {v!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SimConfigError(f"seed: must be an integer >= 0, got {self.seed!r}")
-        if self.plate_contact not in ("pad", "box"):
-            raise SimConfigError(f"plate_contact: must be 'pad' or 'box', got {self.plate_contact!r}")
+        if self.plate_contact not in ("auto", "pad", "box"):
+            raise SimConfigError(f"plate_contact: must be 'auto', 'pad' or 'box', got {self.plate_contact!r}")
         if self.kinetic_friction not in ("explicit", "solver"):
             raise SimConfigError(f"kinetic_friction: must be 'explicit' or 'solver', got {self.kinetic_friction!r}")
         if not 0.0 < self.fall_height_fraction < 1.0:

@@ -102,6 +102,8 @@ class SimResult:
     surface: str
     support_friction: str             #: "static" (μ_s, sticking) or "kinetic" (μ_k, walking)
     support_mu: float
+    plate_contact: str                #: twin plate geometry: "box", "face_pad" or "edge_pad"
+    kinetic_friction: str             #: "explicit" (twin-applied Coulomb) or "solver"
     duration_s: float                 #: simulated time actually run [s]
     fell: bool
     fell_at_s: float | None
@@ -183,7 +185,10 @@ class ClosedLoop:
         self.pushes = tuple(pushes)
         self.plan_drops = tuple(plan_drops)
         self.support_friction = "static" if task.mode == "sticking" else "kinetic"
-        self.plate_contact = (self.config.plate_contact if self.config.plate_contact == "box"
+        pc = self.config.plate_contact
+        if pc == "auto":
+            pc = "box" if self.surface.kind == "horizontal_bar" else "pad"
+        self.plate_contact = (pc if pc == "box"
                               else ("edge_pad" if self.surface.robot_point == "plate_edge" else "face_pad"))
         self.kinetic_friction = (self.config.kinetic_friction if self.support_friction == "kinetic"
                                  else "solver")
@@ -364,6 +369,7 @@ class ClosedLoop:
         return SimResult(
             mode=task.mode, surface=self.surface.name, support_friction=self.support_friction,
             support_mu=float(self.surface.mu_static if not walking else self.surface.mu_kinetic),
+            plate_contact=self.plate_contact, kinetic_friction=self.kinetic_friction,
             duration_s=sim_t, fell=fell_at is not None, fell_at_s=fell_at,
             force_rmse_N=metrics.rmse(tr.ee_wrench_measured[:, :3], w_d[:3]),
             planned_force_rmse_N=metrics.rmse(tr.ee_wrench_planned[:, :3], w_d[:3]),
@@ -417,7 +423,8 @@ class _VideoRecorder:
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
         self.camera.trackbodyid = int(twin.base_body_id)
-        self.camera.distance, self.camera.azimuth, self.camera.elevation = 2.0, -120.0, -20.0
+        # From the robot's right, slightly behind and above (the supports are on its left, +y).
+        self.camera.distance, self.camera.azimuth, self.camera.elevation = 1.8, 60.0, -25.0
 
     def maybe_capture(self, data: mujoco.MjData, t: float) -> None:
         from PIL import Image

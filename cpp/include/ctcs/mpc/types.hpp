@@ -111,6 +111,7 @@ struct MpcSettings {
   double foot_force_min_N = 5.0;          ///< stance normal force lower bound (β ≥ f_min / 4)
   double foot_force_max_N = 300.0;
   double support_force_max_N = 300.0;
+  double support_force_min_N = 0.0;       ///< least support normal force of a plan [N] (the robot leans)
   double support_gap_time_constant_s = 0.1;  ///< decay of the plate's distance to its plane [s]
   double foot_ground_height_m = 0.022;    ///< foot frame height when touching the ground
   double ee_wrench_max = 1.0e3;           ///< box on the EE wrench variables [N, N·m]
