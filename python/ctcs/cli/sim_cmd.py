@@ -82,7 +82,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--seed", type=_seed, default=d.seed, metavar="S",
                    help=f"selection: sampling seed (default {d.seed})")
     p.add_argument("--video", metavar="FILE.gif",
-                   help="render the run offscreen to an animated GIF (needs OpenGL: MUJOCO_GL=egl/osmesa)")
+                   help="render the run offscreen to an animated GIF (OpenGL: EGL unless MUJOCO_GL says otherwise)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=run)
     return p
