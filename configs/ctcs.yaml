@@ -50,7 +50,7 @@ candidates:
 
 ctcs:
   W_theta: {arm_rad: 1.0, base_m: 20.0, attitude_rad: 5.0, foot_m: 40.0}  # W_θ diagonal weights (per unit²; docs/selection.md)
-  w_J: 1.0                    # weight of ‖ΔJ_c‖_F²
+  w_J: 4.0                    # weight of ‖ΔJ_c‖_F² (J_c in m per unit of v; docs/selection.md)
   delta_grp: 2.0              # Δ_grp, maximum group diameter (units of d)
   tau_nd: 1.0e-9              # R1 nondegeneracy margin (reduced costs are of order ε·Δζ ≥ ~1e-7)
   r_min: {wrench: 1.0, reach: 0.005, mobility: 0.005}   # R2 floors [N scaled, m, m/s]

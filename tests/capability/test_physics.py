@@ -332,7 +332,9 @@ def test_wrench_optimum_carries_the_extra_wrench(robot, scene, evaluator, wall_c
         tau = tau + J(robot.frame_id(surface.robot_point))[:3].T @ lam_c + J(robot.ee_frame_id).T @ w
         assert np.max(np.abs(tau[:6] - g[:6])) <= 1e-8 * max(1.0, np.abs(g[:6]).max()), spec.label
         u = (g - tau)[6:]
-        assert np.all(np.abs(u) <= model.effortLimit[6:] * (1 + 1e-9) + 1e-8), spec.label
+        # each envelope row carries a generic slack ≤ 2·rhs_perturbation_N (docs/selection.md)
+        slack = 2.0 * evaluator.config.lp.rhs_perturbation_N
+        assert np.all(np.abs(u) <= model.effortLimit[6:] * (1 + 1e-9) + slack + 1e-8), spec.label
 
 
 # ----------------------------------------------------------------------------- (f)

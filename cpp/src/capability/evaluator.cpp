@@ -55,7 +55,9 @@ Evaluator::Evaluator(const std::string& urdf_path, const LpLimits& limits)
   WholeBodyLp probe(model_, limits_);  // validates the model (frames, joints)
 }
 
-BatchResult Evaluator::evaluate(const BatchRequest& req) const {
+BatchResult Evaluator::evaluate(const BatchRequest& req) const { return evaluate_impl(req, nullptr); }
+
+BatchResult Evaluator::evaluate_impl(const BatchRequest& req, const OnOptimal* on_optimal) const {
   const int N = static_cast<int>(req.q.rows());
   if (req.q.cols() != model_.nq) throw std::invalid_argument("evaluate: q must be (N, nq)");
   if (static_cast<int>(req.supports.size()) != N)
@@ -121,6 +123,8 @@ BatchResult Evaluator::evaluate(const BatchRequest& req) const {
           out.value[idx] = (st == EvalStatus::kOptimal || st == EvalStatus::kCapped) ? t : 0.0;
           out.margin[idx] = w.result.margin;
           out.iterations[idx] = w.result.iterations;
+          if (on_optimal && l > 0 && st == EvalStatus::kOptimal)
+            (*on_optimal)(i, p, l, mask, w.result, w.problem);
           if (w.result.status == lp::LpStatus::kOptimal) {
             w.basis[sh] = w.result.basis;
             w.have_basis[sh] = true;
@@ -260,59 +264,44 @@ Evaluator::GradientResult Evaluator::gradients(
     throw std::invalid_argument("gradients: Y must be (N, nv * n_theta)");
   if (!Y.allFinite()) throw std::invalid_argument("gradients: Y has NaN or inf");
   GradientResult out;
-  out.exact = evaluate(req);  // statuses and values (validates the request)
   out.n_theta = n_theta;
+  // One exact evaluation (statuses, values) that also keeps the optimal pair of every
+  // optimal directional LP and its Lagrangian at q (the problem just solved).
+  struct Item {
+    int p, l;
+    unsigned stance;
+    bool trot;
+    RowMask mask;
+    Eigen::VectorXd x, y;
+    double L0;  ///< Lagrangian at q
+  };
+  std::vector<std::vector<Item>> items_of(N);  // one writer per candidate (its worker)
+  const OnOptimal keep = [&](int i, int p, int l, const RowMask& mask, const lp::LpResult& r,
+                             const lp::LpProblem& prob) {
+    const unsigned stance = req.phases[p];
+    items_of[i].push_back(Item{p, l, stance, popcount4(stance) < 4, mask, r.x, r.y,
+                               lagrangian(prob, r.x, r.y)});
+  };
+  out.exact = evaluate_impl(req, &keep);  // validates the request
   const int P = out.exact.num_phases, L = out.exact.num_lps;
   out.grad.assign(static_cast<size_t>(N) * P * L * n_theta, 0.0);
   const auto& specs = lps(req.task.walking);
   bool any_trot = false;
   for (unsigned s : req.phases) any_trot = any_trot || popcount4(s) < 4;
 
-  std::atomic<long long> solves{0};
   struct GradState {
-    GradState(const pinocchio::Model& m, const LpLimits& l) : wb(m, l), solver(96, 200) {}
+    GradState(const pinocchio::Model& m, const LpLimits& l) : wb(m, l) {}
     WholeBodyLp wb;
-    lp::Solver solver;
     Kinematics kin;
   };
   parallel_for(N, req.threads, [&] { return std::make_unique<GradState>(model_, limits_); },
                [&](int i, GradState& st) {
     WholeBodyLp& wb = st.wb;
-    lp::Solver& solver = st.solver;
     Kinematics& kin = st.kin;
     const Eigen::VectorXd q = req.q.row(i).transpose();
     const SupportData& sup = req.supports[i];
-    wb.prepare(q, sup.robot_point, any_trot, kin);
-    struct Item {
-      int p, l;
-      unsigned stance;
-      bool trot;
-      RowMask mask;
-      Eigen::VectorXd x, y;
-      double L0;  ///< Lagrangian at q (the LP just solved)
-    };
-    std::vector<Item> items;
+    std::vector<Item>& items = items_of[i];
     lp::LpProblem prob;
-    for (int p = 0; p < P; ++p) {
-      const unsigned stance = req.phases[p];
-      const bool trot = popcount4(stance) < 4;
-      for (int l = 1; l < L; ++l) {
-        const size_t idx = (static_cast<size_t>(i) * P + p) * L + l;
-        if (out.exact.status[idx] != static_cast<std::int8_t>(EvalStatus::kOptimal)) continue;
-        Item it{p, l, stance, trot, RowMask{}, {}, {}, 0.0};
-        wb.build(kin, req.task, sup, stance, trot, specs[l], it.mask, prob);
-        const lp::LpResult& r = solver.solve(prob.view());
-        ++solves;
-        if (r.status != lp::LpStatus::kOptimal) continue;
-        it.x = r.x;
-        it.y = r.y;
-        it.L0 = lagrangian(prob, it.x, it.y);
-        items.push_back(std::move(it));
-      }
-    }
-    // Forward differences of the Lagrangian along each column of Y (the pair held fixed):
-    // one assembly per θ direction instead of two; the truncation error O(h·|L''|) is
-    // ~1e-6 of a reserve, far below the prediction's own (basis-change) error.
     Eigen::VectorXd dq(nv), qp(model_.nq);
     std::vector<double> Lp(items.size());
     for (int k = 0; k < n_theta; ++k) {
@@ -333,7 +322,6 @@ Evaluator::GradientResult Evaluator::gradients(
       }
     }
   });
-  out.exact.lp_solves += solves;
   return out;
 }
 

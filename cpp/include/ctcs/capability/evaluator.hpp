@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <functional>
 #include <vector>
 
 #include <Eigen/Core>
@@ -106,6 +107,12 @@ class Evaluator {
   const LpLimits& limits() const { return limits_; }
 
  private:
+  /// Called from the worker that solved it, for every optimal (uncapped) directional LP:
+  /// (candidate, phase, LP index, its row mask, the solve, the assembled problem).
+  using OnOptimal = std::function<void(int, int, int, const RowMask&, const lp::LpResult&,
+                                       const lp::LpProblem&)>;
+  BatchResult evaluate_impl(const BatchRequest& request, const OnOptimal* on_optimal) const;
+
   pinocchio::Model model_;
   LpLimits limits_;
   std::vector<LpSpec> lps_stick_, lps_walk_;
