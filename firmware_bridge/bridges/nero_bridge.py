@@ -50,6 +50,13 @@ from firmware_bridge.codecs.nero_can import CanFrame
 from firmware_bridge.transports.can_transport import CanPort
 from firmware_bridge.transports.zenoh_transport import BytesPublisher, BytesSubscriber
 
+def _next(deadline_s: float, period_s: float, now_s: float) -> float:
+    """The next deadline on a fixed grid; after a stall, one period from now (never in the
+    past, so a late loop sleeps instead of spinning)."""
+    deadline_s += period_s
+    return deadline_s if deadline_s > now_s else now_s + period_s
+
+
 __all__ = ["NeroBridge", "NeroBridgeConfig"]
 
 _log = logging.getLogger(__name__)
@@ -221,15 +228,15 @@ class NeroBridge:
             now = time.monotonic()
             if now >= next_tick:
                 self.tick(now)
-                next_tick = max(next_tick + cfg.tick_period_s, now)
+                next_tick = _next(next_tick, cfg.tick_period_s, now)
             if now >= next_state:
                 payload = self.state_payload(now)
                 if payload is not None:
                     self._state_pub.put(payload)
-                next_state = max(next_state + cfg.state_period_s, now)
+                next_state = _next(next_state, cfg.state_period_s, now)
             if now >= next_status:
                 self.publish_status()
-                next_status = max(next_status + cfg.status_period_s, now)
+                next_status = _next(next_status, cfg.status_period_s, now)
         return self.status()
 
     def close(self) -> None:

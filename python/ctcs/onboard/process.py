@@ -485,6 +485,7 @@ class OnboardProcess:
                    "seed": self.settings.selection.seed},
             }
             self._mode = "tracking"
+            self._snapshot = {}   # tracking errors of the new reference from the next tick on
         sw.applied_s = now
         sw.done.set()
         log.info("task %d: tracking %s (%.3f s after the put)", sw.seq, sel["surface"],
