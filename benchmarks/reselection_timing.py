@@ -45,6 +45,7 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=2, help="passes over the task list")
     ap.add_argument("--endpoint", default=None, help="use a running stack at this endpoint")
     ap.add_argument("--robot", default=None, help="robot id of the running stack")
+    ap.add_argument("--config", default=None, help="onboard config for `ctcs up`")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -53,7 +54,7 @@ def main() -> int:
     from firmware_bridge.remote import RemoteClient
     from firmware_bridge.transports import ZenohConfig, open_session
 
-    cfg = load_onboard_config()
+    cfg = load_onboard_config(args.config)
     proc = None
     log = None
     if args.endpoint is None:
@@ -63,7 +64,8 @@ def main() -> int:
         proc = subprocess.Popen(
             [sys.executable, "-m", "ctcs.cli.main", "up", "--robot", robot, "--twin",
              "--zenoh-endpoint", endpoint, "--can-port", str(_free_port(socket.SOCK_DGRAM)),
-             "--json"], stdout=subprocess.PIPE, stderr=log)
+             *(["--config", args.config] if args.config else []), "--json"],
+            stdout=subprocess.PIPE, stderr=log)
         time.sleep(1.0)
     else:
         endpoint, robot = args.endpoint, args.robot or cfg.robot_id
@@ -112,7 +114,8 @@ def main() -> int:
                 t_ack, ack = wait(lambda: next(((t, r) for t, r in acks if r.request_id == rid),
                                                None), 180.0)
                 if not ack.ok:
-                    rows.append({"task": name, "ok": False, "code": ack.code})
+                    rows.append({"task": name, "ok": False, "code": ack.code,
+                                 "message": ack.message})
                     continue
                 seq = ack.result["task_seq"]
                 t_st = wait(lambda: next((t for t, s in statuses[n0:]
