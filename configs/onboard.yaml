@@ -36,7 +36,9 @@ bridge:
 
 controller:
   status_period_s: 0.05            # ctcs/<robot>/status at 20 Hz (>= 10 Hz required)
-  state_timeout_s: 0.050           # relayed state older than this -> controller watchdog (latched)
+  # The bridges enforce SPEC §8's 50 ms on the robot links; this limit is the controller's own
+  # check of the relay (a dead bridge); 50 ms here trips spuriously on a loaded 2-core host.
+  state_timeout_s: 0.25            # relayed state older than this -> controller watchdog (latched)
   arm_command_period_s: 0.005      # NERO joint targets at 200 Hz (the legs get every 2 ms tick)
   startup_timeout_s: 60.0          # wait this long for the first state before giving up
   place_timeout_s: 1.0             # twin only: wait for a placement to show in the joints

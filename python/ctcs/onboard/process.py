@@ -158,6 +158,7 @@ class OnboardProcess:
         self._mode = "starting"
         self._watchdog_reason: str | None = None
         self._watchdog_trips = 0
+        self._rearm_s = -math.inf
         self._pending: _Switch | None = None
         self._task_seq = 0
         self._active: dict[str, Any] | None = None      # the accepted task + selection
@@ -505,9 +506,14 @@ class OnboardProcess:
             estop = self._estop
             mode = self._mode
             pending, self._pending = self._pending, None
+            # a bridge's own (latched) watchdog counts too; statuses older than our last
+            # rearm are ignored (the bridge publishes at 10 Hz)
+            tripped = sorted(n for n, b in self._bridge_status.items()
+                             if b.get("stale") and b["received_s"] > self._rearm_s)
         timeout = self.settings.state_timeout_s
-        fresh = (go2 is not None and nero is not None
-                 and now - go2.stamp_s < timeout and now - nero.stamp_s < timeout)
+        state_fresh = (go2 is not None and nero is not None
+                       and now - go2.stamp_s < timeout and now - nero.stamp_s < timeout)
+        fresh = state_fresh and not tripped
         if pending is not None and (estop or mode in ("starting", "estop")):
             pending.error = "e-stop latched" if estop else "no state from the bridges yet"
             pending.done.set()
@@ -527,7 +533,9 @@ class OnboardProcess:
             self._set_mode("standing")
             mode = "standing"
         if mode == "watchdog":
-            if pending is not None and fresh:   # an operator's new task re-arms
+            if pending is not None and state_fresh:   # an operator's new task re-arms
+                with self._lock:
+                    self._rearm_s = now
                 self._go2_ctl_pub.put(encode_relay("rearm"))
                 self._nero_pub.put(encode_relay("rearm"))
                 self._nero_pub.put(encode_relay("enable"))
@@ -545,7 +553,8 @@ class OnboardProcess:
         if not fresh:
             ages = ("none" if go2 is None else f"{now - go2.stamp_s:.3f} s",
                     "none" if nero is None else f"{now - nero.stamp_s:.3f} s")
-            reason = f"stale state: go2 {ages[0]}, nero {ages[1]} (limit {timeout:g} s)"
+            reason = (f"bridge watchdog tripped: {', '.join(tripped)}" if tripped else
+                      f"stale state: go2 {ages[0]}, nero {ages[1]} (limit {timeout:g} s)")
             with self._lock:
                 self._watchdog_reason = reason
                 self._watchdog_trips += 1
