@@ -50,11 +50,11 @@ candidates:
 
 ctcs:
   W_theta: {arm_rad: 1.0, base_m: 20.0, attitude_rad: 5.0, foot_m: 40.0}  # W_θ diagonal weights (per unit²; docs/selection.md)
-  w_J: 4.0                    # weight of ‖ΔJ_c‖_F² (J_c in m per unit of v; docs/selection.md)
-  delta_grp: 2.0              # Δ_grp, maximum group diameter (units of d)
+  w_J: 2.0                    # weight of ‖ΔJ_c‖_F² (J_c in m per unit of v; docs/selection.md)
+  delta_grp: 2.1              # Δ_grp, maximum group diameter (units of d)
   tau_nd: 1.0e-9              # R1 nondegeneracy margin (reduced costs are of order ε·Δζ ≥ ~1e-7)
   r_min: {wrench: 1.0, reach: 0.005, mobility: 0.005}   # R2 floors [N scaled, m, m/s]
   eps_pr: {wrench: 30.0, reach: 0.30, mobility: 0.10}   # probe tolerances [N scaled, m, m/s] (docs/selection.md)
   eps_x: {wrench: 30.0, reach: 0.30, mobility: 0.10}    # cross-anchor tolerances [N scaled, m, m/s]
-  n_short: 400                # shortlist evaluated exactly
+  n_short: 500                # shortlist evaluated exactly
   fixed_contact_surface: wall # Fixed-Contact baseline: the candidate nearest the nominal θ here
