@@ -200,13 +200,20 @@ class Controller:
 
     def _replan(self, t_s: float, q: np.ndarray, v: np.ndarray) -> None:
         self._replans += 1
-        if self.mode == "lockstep":
-            self.mpc.set_observation(t_s, q, v)
-            c0 = time.thread_time()
-            plan = self.mpc.solve(self.config.loop.lockstep_deadline_s)
-            cpu = time.thread_time() - c0
-            accepted = self.mpc.plan
-            self._record(plan, accepted, cpu)
+        # Real time: the very first plan is solved in step() (with the real-time deadline), so
+        # the tracker never runs without one — a plan-less start let a leaning stance sag
+        # ~1 cm before the worker's first plan arrived, and every new controller starts so.
+        first = self.mode == "realtime" and self._accepted is None
+        if self.mode == "lockstep" or first:
+            deadline = (self.config.loop.lockstep_deadline_s if self.mode == "lockstep"
+                        else self.config.loop.solve_deadline_s)
+            with self._lock:
+                self.mpc.set_observation(t_s, q, v)
+                c0 = time.thread_time()
+                plan = self.mpc.solve(deadline)
+                cpu = time.thread_time() - c0
+                accepted = self.mpc.plan
+                self._record(plan, accepted, cpu)
             self.tracker.set_plan(accepted)
             return
         with self._wake:
