@@ -57,13 +57,16 @@ def test_realtime_worker_hands_over_plans_and_counts_misses(robot, cfg):
     dt = cfg.loop.control_period_s
     with Controller(ref, mode="realtime") as ctrl:
         first = ctrl.step(0.0, q0, np.zeros(robot.nv))
-        # The solve runs on the worker and step never waits for it: the first tick normally
-        # has no plan yet (hold command).
-        assert first.status in ("no_plan", "optimal")
-        assert ctrl.wait_idle(10.0)
-        cmd = ctrl.step(dt, q0, np.zeros(robot.nv))
-        assert cmd.status == "optimal"
+        # The first plan is solved inside step (the tracker never runs without a plan) ...
+        assert first.status == "optimal"
         assert ctrl.stats.solves == 1 and ctrl.plan.fresh
+        # ... later ones on the worker: step returns at once with the last accepted plan.
+        period = cfg.loop.replan_period_s
+        cmd = ctrl.step(period, q0, np.zeros(robot.nv))
+        assert cmd.status == "optimal"
+        assert ctrl.wait_idle(10.0)
+        ctrl.step(period + dt, q0, np.zeros(robot.nv))
+        assert ctrl.stats.solves == 2 and ctrl.stats.replans == 2
     # A deadline no solve can meet: every solve is counted as missed, the plan stays the hold plan.
     tight = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, solve_deadline_s=1e-6))
     with Controller(ref, mode="realtime", config=tight) as ctrl:
