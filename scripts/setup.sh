@@ -6,8 +6,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# libegl1 + libgl1-mesa-dri: offscreen rendering for `ctcs sim --video` (MuJoCo over EGL).
 APT_PACKAGES=(build-essential pkg-config libeigen3-dev coinor-libipopt-dev liburdfdom-dev
-              libblas-dev liblapack-dev python3-venv python3-dev)
+              libblas-dev liblapack-dev python3-venv python3-dev libegl1 libgl1-mesa-dri)
 
 if [[ "${CTCS_SKIP_APT:-0}" != 1 ]]; then
   SUDO=""
