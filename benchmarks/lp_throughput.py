@@ -11,10 +11,28 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
 import numpy as np
+
+
+def _quiet_highs():
+    """highspy.Highs() with its banner (written to fd 1 at construction) sent to stderr, so
+    ``--json`` leaves one JSON document on stdout."""
+    import highspy
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        h = highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+    h.setOptionValue("output_flag", False)
+    return h
 
 
 def main() -> None:
@@ -47,8 +65,7 @@ def main() -> None:
             rng.integers(0, len(cands), args.reference_lps), rng.integers(0, e.status.shape[1], args.reference_lps),
             rng.integers(0, len(specs), args.reference_lps))]
         lps = [ev.solve_one(task, cands.q[i], int(cond.scene_index[i]), p, s) for i, p, s in triples]
-        h = highspy.Highs()
-        h.setOptionValue("output_flag", False)
+        h = _quiet_highs()
         agree = 0
         t0 = time.perf_counter()
         for d in lps:

@@ -42,16 +42,10 @@ from firmware_bridge.bridges.relay import (
     parse_relay,
     relay_keys,
 )
+from firmware_bridge.bridges.watchdog import next_deadline
 from firmware_bridge.codecs.errors import CodecError, CrcMismatch
 from firmware_bridge.codecs.unitree_go import decode_lowcmd, encode_lowcmd
 from firmware_bridge.transports.zenoh_transport import BytesPublisher, BytesSubscriber
-
-def _next(deadline_s: float, period_s: float, now_s: float) -> float:
-    """The next deadline on a fixed grid; after a stall, one period from now (never in the
-    past, so a late loop sleeps instead of spinning)."""
-    deadline_s += period_s
-    return deadline_s if deadline_s > now_s else now_s + period_s
-
 
 __all__ = ["Go2Bridge", "Go2BridgeConfig"]
 
@@ -213,10 +207,10 @@ class Go2Bridge:
             now = time.monotonic()
             if now >= next_tick:
                 self.tick(now)
-                next_tick = _next(next_tick, cfg.tick_period_s, now)
+                next_tick = next_deadline(next_tick, cfg.tick_period_s, now)
             if now >= next_status:
                 self.publish_status()
-                next_status = _next(next_status, cfg.status_period_s, now)
+                next_status = next_deadline(next_status, cfg.status_period_s, now)
             stop.wait(max(0.0, min(next_tick, next_status) - time.monotonic()))
         return self.status()
 

@@ -45,17 +45,11 @@ from firmware_bridge.bridges.relay import (
     parse_relay,
     relay_keys,
 )
+from firmware_bridge.bridges.watchdog import next_deadline
 from firmware_bridge.codecs.errors import CodecError
 from firmware_bridge.codecs.nero_can import CanFrame
 from firmware_bridge.transports.can_transport import CanPort
 from firmware_bridge.transports.zenoh_transport import BytesPublisher, BytesSubscriber
-
-def _next(deadline_s: float, period_s: float, now_s: float) -> float:
-    """The next deadline on a fixed grid; after a stall, one period from now (never in the
-    past, so a late loop sleeps instead of spinning)."""
-    deadline_s += period_s
-    return deadline_s if deadline_s > now_s else now_s + period_s
-
 
 __all__ = ["NeroBridge", "NeroBridgeConfig"]
 
@@ -228,15 +222,15 @@ class NeroBridge:
             now = time.monotonic()
             if now >= next_tick:
                 self.tick(now)
-                next_tick = _next(next_tick, cfg.tick_period_s, now)
+                next_tick = next_deadline(next_tick, cfg.tick_period_s, now)
             if now >= next_state:
                 payload = self.state_payload(now)
                 if payload is not None:
                     self._state_pub.put(payload)
-                next_state = _next(next_state, cfg.state_period_s, now)
+                next_state = next_deadline(next_state, cfg.state_period_s, now)
             if now >= next_status:
                 self.publish_status()
-                next_status = _next(next_status, cfg.status_period_s, now)
+                next_status = next_deadline(next_status, cfg.status_period_s, now)
         return self.status()
 
     def close(self) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["TIME_EPS_S", "Watchdog"]
+__all__ = ["TIME_EPS_S", "Watchdog", "next_deadline"]
 
 #: Tolerance on time comparisons [s]: ages computed from float timestamps (e.g.
 #: 100.05 - 100.0 = 0.04999999999999716) count as reaching the limit within 1 ns.
@@ -73,3 +73,10 @@ class Watchdog:
         if self._latched and self.is_fresh(now_s, last_valid_s):
             self._latched = False
         return not self._latched
+
+
+def next_deadline(deadline_s: float, period_s: float, now_s: float) -> float:
+    """The next deadline [s] on a fixed grid of period_s [s]; after a stall, one period from
+    now_s (never in the past, so a late loop sleeps instead of spinning)."""
+    deadline_s += period_s
+    return deadline_s if deadline_s > now_s else now_s + period_s

@@ -12,6 +12,8 @@ import argparse
 import json
 import sys
 
+from ctcs.cli.args import int_at_least
+
 _DEFAULT_OUT = "out/bench/<mode>"
 
 
@@ -48,16 +50,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return p
 
 
-def _int(text: str, flag: str, minimum: int) -> int:
-    try:
-        v = int(text)
-    except (TypeError, ValueError):
-        raise BenchCliError(f"{flag}: expected an integer >= {minimum}, got {text!r}") from None
-    if v < minimum:
-        raise BenchCliError(f"{flag}: expected an integer >= {minimum}, got {v}")
-    return v
-
-
 def run_bench_command(args: argparse.Namespace) -> int:
     """Handler of ``ctcs bench``: returns the exit code (0)."""
     from ctcs.bench import BenchError, check_methods, pick_conditions, run_bench
@@ -67,11 +59,11 @@ def run_bench_command(args: argparse.Namespace) -> int:
     if args.mode not in ("sticking", "walking"):
         raise BenchCliError(f"--mode: expected sticking or walking, got {args.mode!r}")
     conditions: str | int = ("all" if args.conditions == "all"
-                             else _int(args.conditions, "--conditions", 1))
+                             else int_at_least(args.conditions, "--conditions", 1))
     per_surface = (None if args.candidates_per_surface is None
-                   else _int(args.candidates_per_surface, "--candidates-per-surface", 1))
-    seed = _int(args.seed, "--seed", 0)
-    jobs = _int(args.jobs, "--jobs", 1)
+                   else int_at_least(args.candidates_per_surface, "--candidates-per-surface", 1))
+    seed = int_at_least(args.seed, "--seed", 0)
+    jobs = int_at_least(args.jobs, "--jobs", 1)
     try:
         methods = check_methods(args.methods)
     except BenchError as e:

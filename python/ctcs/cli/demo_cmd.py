@@ -12,11 +12,7 @@ import json
 import sys
 
 from ctcs.bench.demo import DEMO_CANDIDATES_PER_SURFACE
-
-
-class DemoCliError(ValueError):
-    """Bad input: printed as one line by the ``ctcs`` entry point (exit 2)."""
-
+from ctcs.cli.args import int_at_least
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Register ``demo`` on the ``ctcs`` sub-command parsers; returns its parser."""
@@ -37,20 +33,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return p
 
 
-def _int(text: str, flag: str, minimum: int) -> int:
-    try:
-        v = int(text)
-    except (TypeError, ValueError):
-        raise DemoCliError(f"{flag}: expected an integer >= {minimum}, got {text!r}") from None
-    if v < minimum:
-        raise DemoCliError(f"{flag}: expected an integer >= {minimum}, got {v}")
-    return v
-
-
 def run_demo_command(args: argparse.Namespace) -> int:
     """Handler of ``ctcs demo``: returns the exit code (0)."""
-    per_surface = _int(args.candidates_per_surface, "--candidates-per-surface", 1)
-    seed = _int(args.seed, "--seed", 0)
+    per_surface = int_at_least(args.candidates_per_surface, "--candidates-per-surface", 1)
+    seed = int_at_least(args.seed, "--seed", 0)
     from ctcs.bench.demo import run_demo
 
     report = run_demo(per_surface, seed, args.out, progress=True)

@@ -13,6 +13,8 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from ctcs.cli.args import add_task_args, positive_int, seed, task_from_args
+
 log = logging.getLogger("ctcs")
 
 EXIT_BAD_INPUT = 2
@@ -89,45 +91,11 @@ def _cmd_stand(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------------- tasks
-def _task_from_args(args: argparse.Namespace):
-    from ctcs.task import TaskSpec, preset
-
-    if bool(getattr(args, "task", None)) == bool(getattr(args, "preset", None)):
-        raise CliError("give exactly one of --task FILE.json or --preset NAME")
-    return TaskSpec.from_file(args.task) if args.task else preset(args.preset)
-
-
-def _add_task_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--task", metavar="FILE.json", help="task file (SPEC §10 schema ctcs.task/1)")
-    p.add_argument("--preset", metavar="NAME",
-                   help="paper/<sticking|walking>/<direction 0-13>/<magnitude N>")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from e
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from e
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v
-
-
 # ---------------------------------------------------------------------------------- select
 def _cmd_select(args: argparse.Namespace) -> int:
     from ctcs.selection import select
 
-    task = _task_from_args(args)
+    task = task_from_args(args)
     log.info("select: %s, method %s", task.name or args.task, args.method)
     res = select(task, scene=args.scene, method=args.method,
                  candidates_per_surface=args.candidates_per_surface, seed=args.seed)
@@ -157,7 +125,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from ctcs.scene import load_scene
     from ctcs.selection.context import make_candidates
 
-    task = _task_from_args(args)
+    task = task_from_args(args)
     ev = ExactEvaluator(scene=load_scene(args.scene))
     if bool(args.candidates) == bool(args.sample):
         raise CliError("give exactly one of --candidates FILE.npz or --sample N")
@@ -244,22 +212,22 @@ def build_parser() -> argparse.ArgumentParser:
     from ctcs.selection.result import METHODS
 
     sel = sub.add_parser("select", help="one selection: surface, configuration, capabilities")
-    _add_task_args(sel)
+    add_task_args(sel)
     sel.add_argument("--scene", metavar="FILE", help="scene file (default: the embedded default)")
     sel.add_argument("--method", default="ctcs", choices=METHODS)
-    sel.add_argument("--candidates-per-surface", type=_positive_int, default=None, metavar="N",
+    sel.add_argument("--candidates-per-surface", type=positive_int, default=None, metavar="N",
                      help="N per surface (default: configs/ctcs.yaml)")
-    sel.add_argument("--seed", type=_seed, default=0, metavar="S")
+    sel.add_argument("--seed", type=seed, default=0, metavar="S")
     sel.add_argument("--json", action="store_true", help="print one JSON document")
     sel.set_defaults(func=_cmd_select)
 
     ev = sub.add_parser("evaluate", help="exact capabilities of given or sampled candidates")
-    _add_task_args(ev)
+    add_task_args(ev)
     ev.add_argument("--scene", metavar="FILE", help="scene file (default: the embedded default)")
     ev.add_argument("--candidates", metavar="FILE.npz",
                     help="candidates: surface_names, surface_index (N,), q (N, 26) [, theta]")
-    ev.add_argument("--sample", type=_positive_int, metavar="N", help="sample N candidates")
-    ev.add_argument("--seed", type=_seed, default=0, metavar="S")
+    ev.add_argument("--sample", type=positive_int, metavar="N", help="sample N candidates")
+    ev.add_argument("--seed", type=seed, default=0, metavar="S")
     ev.add_argument("--json", action="store_true", help="print one JSON document")
     ev.set_defaults(func=_cmd_evaluate)
 

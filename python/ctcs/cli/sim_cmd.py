@@ -13,47 +13,18 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import os
 import sys
 from pathlib import Path
 from typing import Any
+
+from ctcs.cli.args import add_task_args, positive_float, positive_int, seed, task_from_args
 
 log = logging.getLogger(__name__)
 
 
 class SimCliError(ValueError):
     """Bad input: printed as one line by the ``ctcs`` entry point (exit status 2)."""
-
-
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from e
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
-    return v
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from e
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from e
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -68,18 +39,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "with the task's end-effector load. Prints fell, force/EE/velocity errors, support "
         "contact fraction, MPC solve times and the real-time factor.")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--task", metavar="FILE.json", help="task file (SPEC §10 schema ctcs.task/1)")
-    src.add_argument("--preset", metavar="NAME",
-                     help="paper/<sticking|walking>/<direction 0-13>/<magnitude N>")
+    add_task_args(src)
     p.add_argument("--scene", metavar="FILE", help="scene file (default: the embedded default)")
-    p.add_argument("--duration", type=_positive_float, default=d.duration_s, metavar="S",
+    p.add_argument("--duration", type=positive_float, default=d.duration_s, metavar="S",
                    help=f"simulated time [s] (default {d.duration_s:g})")
     p.add_argument("--q0", metavar="FILE.json",
                    help="skip the selection: a `ctcs select --json` result (candidate q and "
                    "surface) to track")
-    p.add_argument("--candidates-per-surface", type=_positive_int, default=d.candidates_per_surface,
+    p.add_argument("--candidates-per-surface", type=positive_int, default=d.candidates_per_surface,
                    metavar="N", help=f"selection: candidates per surface (default {d.candidates_per_surface})")
-    p.add_argument("--seed", type=_seed, default=d.seed, metavar="S",
+    p.add_argument("--seed", type=seed, default=d.seed, metavar="S",
                    help=f"selection: sampling seed (default {d.seed})")
     p.add_argument("--video", metavar="FILE.gif",
                    help="render the run offscreen to an animated GIF (OpenGL: EGL unless MUJOCO_GL says otherwise)")
@@ -130,15 +99,11 @@ def run(args: argparse.Namespace) -> int:
         os.environ.setdefault("MUJOCO_GL", "egl")
     from ctcs.scene import load_scene
     from ctcs.sim import SimConfig, run_sim
-    from ctcs.task import TaskSpec, preset
-
-    if bool(args.task) == bool(args.preset):
-        raise SimCliError("give exactly one of --task FILE.json or --preset NAME")
+    task = task_from_args(args)
     if args.video:
         from ctcs.sim.loop import check_video_path
 
         check_video_path(args.video)
-    task = TaskSpec.from_file(args.task) if args.task else preset(args.preset)
     scene = load_scene(args.scene)
     cfg = SimConfig(duration_s=args.duration, candidates_per_surface=args.candidates_per_surface,
                     seed=args.seed)

@@ -163,6 +163,23 @@ def _parse_json_object(payload: bytes | bytearray | memoryview | None,
     return doc
 
 
+def _finite_numbers(doc: dict[str, Any], key: str, n: int) -> np.ndarray:
+    """doc[key] as (n,) floats: present, a list of n JSON numbers, all finite."""
+    if key not in doc:
+        raise LoadPayloadError(f"missing {key!r}")
+    v = doc[key]
+    if (not isinstance(v, list) or len(v) != n
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+        raise LoadPayloadError(f"{key}: expected a list of {n} numbers")
+    try:
+        out = np.array([float(x) for x in v])
+    except OverflowError:
+        raise LoadPayloadError(f"{key}: number out of range") from None
+    if not np.all(np.isfinite(out)):
+        raise LoadPayloadError(f"{key}: non-finite number")
+    return out
+
+
 def parse_place(payload: bytes | bytearray | memoryview | None, nq: int) -> np.ndarray:
     """The configuration (nq,) of a placement document ``{"q": [nq numbers]}`` (optional
     ``"schema": "ctcs.twin.place/1"``; finite numbers; unit base quaternion within 1e-3,
@@ -173,18 +190,7 @@ def parse_place(payload: bytes | bytearray | memoryview | None, nq: int) -> np.n
             a non-unit quaternion.
     """
     doc = _parse_json_object(payload, {"q"}, PLACE_SCHEMA)
-    if "q" not in doc:
-        raise LoadPayloadError("missing 'q'")
-    q = doc["q"]
-    if (not isinstance(q, list) or len(q) != nq
-            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in q)):
-        raise LoadPayloadError(f"q: expected a list of {nq} numbers")
-    try:
-        out = np.array([float(x) for x in q])
-    except OverflowError:
-        raise LoadPayloadError("q: number out of range") from None
-    if not np.all(np.isfinite(out)):
-        raise LoadPayloadError("q: non-finite number")
+    out = _finite_numbers(doc, "q", nq)
     n = float(np.linalg.norm(out[3:7]))
     if abs(n - 1.0) > 1e-3:
         raise LoadPayloadError(f"q: base quaternion (x, y, z, w) has norm {n:.6g}, expected 1")
@@ -200,39 +206,8 @@ def parse_load(payload: bytes | bytearray | memoryview | None) -> np.ndarray:
         LoadPayloadError: empty, too large, not UTF-8 JSON, duplicate or unknown keys,
             wrong schema, ``ee_wrench`` missing or not 6 finite numbers.
     """
-    if payload is None or len(payload) == 0:
-        raise LoadPayloadError("empty payload")
-    if len(payload) > MAX_LOAD_PAYLOAD_BYTES:
-        raise LoadPayloadError(f"payload of {len(payload)} bytes exceeds {MAX_LOAD_PAYLOAD_BYTES}")
-    try:
-        doc = json.loads(bytes(payload).decode("utf-8"), parse_constant=_reject_constant,
-                         object_pairs_hook=_unique)
-    except LoadPayloadError:
-        raise
-    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
-        raise LoadPayloadError(f"not UTF-8 JSON: {str(exc)[:200]}") from None
-    if not isinstance(doc, dict):
-        raise LoadPayloadError(f"expected a JSON object, got {type(doc).__name__}")
-    unknown = sorted(set(doc) - {"ee_wrench", "schema"})
-    if unknown:
-        raise LoadPayloadError(f"unknown key(s) {unknown}")
-    schema = doc.get("schema", LOAD_SCHEMA)
-    if schema != LOAD_SCHEMA:
-        raise LoadPayloadError(
-            f"schema {str(schema)[:80]!r} not supported (expected {LOAD_SCHEMA!r})")
-    if "ee_wrench" not in doc:
-        raise LoadPayloadError("missing 'ee_wrench'")
-    w = doc["ee_wrench"]
-    if (not isinstance(w, list) or len(w) != 6
-            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in w)):
-        raise LoadPayloadError("ee_wrench: expected a list of 6 numbers")
-    try:
-        out = np.array([float(x) for x in w])
-    except OverflowError:
-        raise LoadPayloadError("ee_wrench: number out of range") from None
-    if not np.all(np.isfinite(out)):
-        raise LoadPayloadError("ee_wrench: non-finite number")
-    return out
+    doc = _parse_json_object(payload, {"ee_wrench"}, LOAD_SCHEMA)
+    return _finite_numbers(doc, "ee_wrench", 6)
 
 
 def support_friction_for(task: TaskSpec | None) -> SupportFriction:
