@@ -47,6 +47,19 @@ struct Worker {
   std::array<int, 3> basis_n{0, 0, 0}, basis_m{0, 0, 0};
 };
 
+/// L = cᵀx − Σ_r y_r (A_r x − b_r), the active bound of row r chosen by the sign of its dual
+/// (y > 0: lower, y < 0: upper): the LP's Lagrangian at a fixed primal–dual pair.
+double lagrangian(const lp::LpProblem& P, const Eigen::VectorXd& x, const Eigen::VectorXd& y) {
+  double L = P.c.dot(x);
+  for (int r = 0; r < P.num_row(); ++r) {
+    const double yr = y[r];
+    if (yr == 0.0) continue;
+    const double bound = yr > 0 ? P.row_lo[r] : P.row_hi[r];
+    L -= yr * (P.A.row(r).dot(x) - bound);
+  }
+  return L;
+}
+
 }  // namespace
 
 Evaluator::Evaluator(const std::string& urdf_path, const LpLimits& limits)
@@ -191,17 +204,6 @@ Eigen::VectorXd Evaluator::dreserve_dq(const Eigen::VectorXd& q, const SupportDa
   wb.build(kin, task, support, stance, trot, spec, mask, prob);
   if (prob.num_col() != pair.x.size() || prob.num_row() != pair.y.size())
     throw std::invalid_argument("dreserve_dq: pair does not match the LP");
-  // Active row bound per row, chosen by the sign of its dual (y > 0: lower, y < 0: upper).
-  auto lagrangian = [&](const lp::LpProblem& P) {
-    double L = P.c.dot(pair.x);
-    for (int r = 0; r < P.num_row(); ++r) {
-      const double y = pair.y[r];
-      if (y == 0.0) continue;
-      const double bound = y > 0 ? P.row_lo[r] : P.row_hi[r];
-      L -= y * (P.A.row(r).dot(pair.x) - bound);
-    }
-    return L;
-  };
   Eigen::VectorXd grad(model_.nv);
   Eigen::VectorXd dq = Eigen::VectorXd::Zero(model_.nv), qp(model_.nq), qm(model_.nq);
   for (int k = 0; k < model_.nv; ++k) {
@@ -211,10 +213,10 @@ Eigen::VectorXd Evaluator::dreserve_dq(const Eigen::VectorXd& q, const SupportDa
     pinocchio::integrate(model_, q, -dq, qm);
     wb.prepare(qp, support.robot_point, trot, kin);
     wb.build(kin, task, support, stance, trot, spec, mask, prob);
-    const double Lp = lagrangian(prob);
+    const double Lp = lagrangian(prob, pair.x, pair.y);
     wb.prepare(qm, support.robot_point, trot, kin);
     wb.build(kin, task, support, stance, trot, spec, mask, prob);
-    const double Lm = lagrangian(prob);
+    const double Lm = lagrangian(prob, pair.x, pair.y);
     // The LP minimises −t + ε‖·‖₁: the reserve moves opposite to the value.
     grad[k] = -(Lp - Lm) / (2.0 * h);
   }
@@ -242,16 +244,6 @@ void parallel_for(int N, int threads, MakeState&& make_state, F&& body) {
   for (auto& th : pool) th.join();
 }
 
-double lagrangian(const lp::LpProblem& P, const Eigen::VectorXd& x, const Eigen::VectorXd& y) {
-  double L = P.c.dot(x);
-  for (int r = 0; r < P.num_row(); ++r) {
-    const double yr = y[r];
-    if (yr == 0.0) continue;
-    const double bound = yr > 0 ? P.row_lo[r] : P.row_hi[r];
-    L -= yr * (P.A.row(r).dot(x) - bound);
-  }
-  return L;
-}
 
 }  // namespace
 

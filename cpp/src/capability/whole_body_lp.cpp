@@ -21,6 +21,13 @@ constexpr int kFootCols = 5;
 constexpr double kOmegaBound_radps = 10.0;  // |ω| per axis in reach LPs (never binding in practice)
 constexpr double kRateBoundSlack = 1e-4;     // relative slack of the arm rate column bounds (see build)
 
+/// Charnes-style generic rhs slack of row k of the perturbed sequence (base rows k = 0…5,
+/// then the envelope rows): rhs_perturbation · (1 + frac(k·ψ)), ψ = plastic-number conjugate,
+/// so no two rows get the same slack; in [rhs_perturbation, 2·rhs_perturbation) [N, N·m].
+double generic_slack(double rhs_perturbation, int k) {
+  return rhs_perturbation * (1.0 + std::fmod(0.7548776662466927 * (k + 1), 1.0));
+}
+
 pinocchio::FrameIndex frame(const pinocchio::Model& m, const std::string& name) {
   if (!m.existFrame(name)) throw std::invalid_argument("model lacks frame '" + name + "'");
   return m.getFrameId(name);
@@ -341,7 +348,7 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
   // with every such force component at its bound — a structurally degenerate vertex.
   for (int b = 0; b < 6; ++b, ++r) {
     out.A.row(r) = G.row(b);
-    const double delta = limits_.rhs_perturbation_N * (1.0 + std::fmod(0.7548776662466927 * (b + 1), 1.0));
+    const double delta = generic_slack(limits_.rhs_perturbation_N, b);
     out.row_lo[r] = out.row_hi[r] = kin.g[b] - tau_task[b] + delta;
   }
   if (reach) {
@@ -392,10 +399,8 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
   // Each envelope row's bound gets its own tiny generic slack (the base rows' Charnes device):
   // where u_k cannot move (an arm joint in a four-foot stance) the ±u rows are parallel and
   // would otherwise be active together at full speed.
-  int env_row = 0;
-  auto env_slack = [&]() {
-    return limits_.rhs_perturbation_N * (1.0 + std::fmod(0.7548776662466927 * (++env_row + 6), 1.0));
-  };
+  int env_row = 6;  // continues the base rows' sequence
+  auto env_slack = [&]() { return generic_slack(limits_.rhs_perturbation_N, env_row++); };
   for (int k = 0; k < na; ++k) {
     const double cgain = u_max_[k] / qd_max_[k];
     const Eigen::RowVectorXd Gj = G.row(6 + k);
