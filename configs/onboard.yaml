@@ -44,6 +44,10 @@ controller:
   place_timeout_s: 1.0             # twin only: wait for a placement to show in the joints
   place_tolerance_rad: 0.02        # joints within this of the selected stance = placed
   stance_force_min_N: 10.0         # foot_force above this = foot in stance (leg odometry)
+  # The support plane the controller holds the plate on: observed (the plate keeps the normal
+  # distance the leg odometry sees it at, its normal force is force-controlled) | scene (the
+  # plate is driven onto the scene's plane: only with a drift-free base position, e.g. mocap).
+  support_plane: observed
   selection:
     method: ctcs
     candidates_per_surface: 40     # modest, so a reselection takes seconds (configs/ctcs.yaml: 5000)

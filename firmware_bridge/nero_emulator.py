@@ -347,6 +347,17 @@ class NeroEmulator:
             return None
         return tuple(t for t in self._targets if t is not None)
 
+    def hold_position(self) -> None:
+        """Every enabled joint's target := its measured position (a twin that moves the arm
+        outside the firmware's control, e.g. a placement, leaves it holding where it now is).
+        Nothing changes while e-stopped or for disabled joints."""
+        if self._estop:
+            return
+        q = self.measurement().q_rad
+        for j in range(1, NUM_JOINTS + 1):
+            if self._enabled[j - 1]:
+                self._targets[j - 1] = self._limit(j, q[j - 1])
+
     def joint_targets(self) -> tuple[float | None, ...]:
         """Per-joint targets [rad] (None: disabled joint, or every joint while e-stopped)."""
         if self._estop:

@@ -228,12 +228,20 @@ class BytesPublisher:
         key: key expression, e.g. ``"rt/lowcmd"`` (no wildcards).
         express: send each sample at once instead of batching (lower latency; the
             default for the real-time keys).
+
+    Thread-safe: zenoh-python's publisher refuses concurrent use ("Already mutably
+    borrowed", seen when a bridge's watchdog tick and a zenoh callback thread both
+    published), so :meth:`put` holds a lock. A put after :meth:`close` (a callback still in
+    flight during shutdown) is dropped and counted in ``dropped_after_close``.
     """
 
     def __init__(self, session: zenoh.Session, key: str, *, express: bool = True) -> None:
         self._key = key
         self._publisher = session.declare_publisher(key, express=express)
+        self._lock = threading.Lock()
+        self._closed = False
         self.sent = 0
+        self.dropped_after_close = 0
 
     @property
     def key(self) -> str:
@@ -242,8 +250,13 @@ class BytesPublisher:
 
     def put(self, payload: bytes | bytearray | memoryview) -> None:
         """Publish one sample."""
-        self._publisher.put(bytes(payload))
-        self.sent += 1
+        data = bytes(payload)
+        with self._lock:
+            if self._closed:
+                self.dropped_after_close += 1
+                return
+            self._publisher.put(data)
+            self.sent += 1
 
     def has_subscribers(self) -> bool:
         """True if some subscriber currently matches the key."""
@@ -255,7 +268,11 @@ class BytesPublisher:
 
     def close(self) -> None:
         """Undeclare the publisher."""
-        self._publisher.undeclare()
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            self._publisher.undeclare()
 
 
 class BytesSubscriber:

@@ -104,6 +104,32 @@ class AckWatch:
                 self._cond.wait(min(left, 0.5))
 
 
+class TruthWatch:
+    """The twin's ground truth (``ctcs/twin/truth``, 50 Hz): the latest sample, and a window
+    of samples over a time interval."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.samples: list[dict] = []
+
+    def on_sample(self, sample: Any) -> None:
+        doc = json.loads(bytes(sample.payload.to_bytes()))
+        assert doc["schema"] == "ctcs.twin.truth/1"
+        with self._lock:
+            self.samples.append(doc)
+            del self.samples[:-2000]
+
+    def latest(self) -> dict:
+        with self._lock:
+            assert self.samples, "no ground truth from the twin"
+            return self.samples[-1]
+
+    def since(self, t_s: float) -> list[dict]:
+        """Samples with simulated time ≥ t_s."""
+        with self._lock:
+            return [d for d in self.samples if d["t_s"] >= t_s]
+
+
 class Stack:
     def __init__(self, tmp: Path) -> None:
         from firmware_bridge.remote import RemoteClient
@@ -143,6 +169,8 @@ class Stack:
         self.acks = AckWatch()
         self.client.subscribe_status(self.status.on_status, self.status.on_error)
         self.client.subscribe_acks(self.acks.on_ack)
+        self.truth = TruthWatch()
+        self._truth_sub = self.session.declare_subscriber("ctcs/twin/truth", self.truth.on_sample)
 
     def children(self) -> dict[str, int]:
         """name -> pid of the `ctcs up` children (from /proc)."""
@@ -186,6 +214,7 @@ class Stack:
 
     def close(self) -> None:
         try:
+            self._truth_sub.undeclare()
             self.client.close()
             self.session.close()
         finally:

@@ -7,6 +7,7 @@
 // Rows per stage k (40): centroidal momentum (6), joint torques (19), feet kinematics (12),
 // plate kinematics (3). Friction pyramids and force bounds are bounds on β.
 #include "ctcs/mpc/mpc.hpp"
+#include "ctcs/nlp/ipopt_lock.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -1092,7 +1093,12 @@ Plan Mpc::solve(double deadline_s) {
   auto* raw = new MpcTnlp(p);
   raw->arm(deadline, has_deadline);
   Ipopt::SmartPtr<Ipopt::TNLP> tnlp = raw;
-  p.app->OptimizeTNLP(tnlp);
+  {
+    // Another solve in this process (e.g. a new controller being primed while the previous
+    // one's worker solves) waits here; the wait counts against this solve's deadline.
+    std::lock_guard<std::mutex> lock(nlp::ipopt_mutex());
+    p.app->OptimizeTNLP(tnlp);
+  }
   Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = p.app->Statistics();
   const int iters = Ipopt::IsValid(stats) ? stats->IterationCount() : -1;
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();

@@ -1,4 +1,5 @@
 #include "ctcs/nlp/dense_nlp.hpp"
+#include "ctcs/nlp/ipopt_lock.hpp"
 
 #include <stdexcept>
 
@@ -7,6 +8,11 @@
 #include <coin/IpTNLP.hpp>
 
 namespace ctcs::nlp {
+
+std::mutex& ipopt_mutex() {
+  static std::mutex m;
+  return m;
+}
 
 const char* to_string(NlpStatus s) {
   switch (s) {
@@ -157,7 +163,11 @@ NlpResult solve(const DenseNlp& problem, const IpoptSettings& settings) {
   if (!problem.hess_lagrangian)
     app->Options()->SetStringValue("hessian_approximation", "limited-memory");
   if (app->Initialize() != Ipopt::Solve_Succeeded) throw std::runtime_error("Ipopt init failed");
-  const Ipopt::ApplicationReturnStatus rc = app->OptimizeTNLP(tnlp);
+  Ipopt::ApplicationReturnStatus rc;
+  {
+    std::lock_guard<std::mutex> lock(ipopt_mutex());
+    rc = app->OptimizeTNLP(tnlp);
+  }
   if (rc == Ipopt::Infeasible_Problem_Detected) result.status = NlpStatus::kInfeasible;
   Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics();
   result.iterations = Ipopt::IsValid(stats) ? stats->IterationCount() : -1;

@@ -9,7 +9,9 @@ at the control rate (500 Hz) with the measured state and returns the per-motor c
 * real-time mode (robot): the solve runs on a worker thread with the deadline
   ``loop.solve_deadline_s``; ``step`` never waits for it and the tracker keeps using the last
   accepted plan. A solve past its deadline keeps the previous plan and is counted by the MPC;
-  a replan time that finds the worker still busy is counted as ``replans_skipped``.
+  a replan time that finds the worker still busy is counted as ``replans_skipped``. The first
+  plan has no deadline (nothing earlier to keep): :meth:`Controller.prime` solves it on the
+  caller's thread before the loop starts; without a prime the first ``step`` solves it.
 
 Both modes call the same methods in the same order (observation → solve → hand the accepted
 plan to the tracker); only who waits differs.
@@ -90,6 +92,7 @@ class Controller:
         self._last_status = "hold"
         self._counts = (0, 0, 0)          # (solves, deadline misses, failures), read from the MPC
         self._accepted: Any | None = None  # copy of the MPC's current plan after the last solve
+        self._first_solved = False         # a first solve ran (prime, or step's synchronous one)
         self._worker_error: BaseException | None = None
         self.set_reference(reference)
         if mode == "realtime":
@@ -105,6 +108,22 @@ class Controller:
             self.mpc.set_reference(reference)
         self.tracker.set_reference(reference)
         self._next_replan = -math.inf  # replan at the next step
+
+    def prime(self, t_s: float, q: np.ndarray, v: np.ndarray) -> None:
+        """Solve the first plan now, on the calling thread, from (t_s [s], q (nq,), v (nv,)),
+        without a wall-clock deadline (no earlier plan exists that a late one would be dropped
+        for), and hand it to the tracker; the next replan falls due one period later.
+
+        Real-time users call it before the first :meth:`step`, from the thread that builds the
+        controller, so that the control loop never waits for a (cold, slow) first solve; a
+        controller that was not primed solves its first plan inside :meth:`step`."""
+        q = self._check(q, self.robot.nq, "q")
+        v = self._check(v, self.robot.nv, "v")
+        if not math.isfinite(t_s):
+            raise ControllerError("t_s: must be finite")
+        self._replans += 1
+        self._solve_now(t_s, q, v, self.config.loop.lockstep_deadline_s)
+        self._next_replan = t_s + self.config.loop.replan_period_s
 
     def step(self, t_s: float, q: np.ndarray, v: np.ndarray, *, replan: bool = True):
         """One control tick at t_s [s] with q (nq,), v (nv,) → ``ctcs._core.mpc.MotorCommand``
@@ -198,23 +217,28 @@ class Controller:
             log.warning("MPC solve at t=%.3f s: %s (%.1f ms, %d iterations); keeping the previous plan",
                         plan.t0_s, plan.status, 1e3 * plan.solve_time_s, plan.iterations)
 
+    def _solve_now(self, t_s: float, q: np.ndarray, v: np.ndarray, deadline_s: float) -> None:
+        """One solve on the calling thread; its accepted plan goes to the tracker."""
+        with self._lock:
+            if self._busy:
+                raise ControllerError("a solve is running on the worker")
+            self.mpc.set_observation(t_s, q, v)
+            c0 = time.thread_time()
+            plan = self.mpc.solve(deadline_s)
+            cpu = time.thread_time() - c0
+            accepted = self.mpc.plan
+            self._record(plan, accepted, cpu)
+            self._first_solved = True
+        self.tracker.set_plan(accepted)
+
     def _replan(self, t_s: float, q: np.ndarray, v: np.ndarray) -> None:
         self._replans += 1
-        # Real time: the very first plan is solved in step() (with the real-time deadline), so
-        # the tracker never runs without one — a plan-less start let a leaning stance sag
-        # ~1 cm before the worker's first plan arrived, and every new controller starts so.
-        first = self.mode == "realtime" and self._accepted is None
-        if self.mode == "lockstep" or first:
-            deadline = (self.config.loop.lockstep_deadline_s if self.mode == "lockstep"
-                        else self.config.loop.solve_deadline_s)
-            with self._lock:
-                self.mpc.set_observation(t_s, q, v)
-                c0 = time.thread_time()
-                plan = self.mpc.solve(deadline)
-                cpu = time.thread_time() - c0
-                accepted = self.mpc.plan
-                self._record(plan, accepted, cpu)
-            self.tracker.set_plan(accepted)
+        # Real time: a controller that was not primed solves its very first plan in step(),
+        # without a deadline, so the tracker never runs without one (a plan-less start let a
+        # leaning stance sag ~1 cm before the worker's first plan arrived). Once only: a failed
+        # first solve does not stall every later tick.
+        if self.mode == "lockstep" or not self._first_solved:
+            self._solve_now(t_s, q, v, self.config.loop.lockstep_deadline_s)
             return
         with self._wake:
             if self._busy or self._request is not None:

@@ -102,15 +102,26 @@ def make_reference(q_ref: np.ndarray, *, mode: str = "sticking",
     return ref
 
 
+SUPPORT_PLANES = ("scene", "observed")
+
+
 def reference_from_task(task: Any, q_ref: np.ndarray, surface: Any | None = None, *,
                         t_ref_s: float = 0.0, config: ControllerConfig | None = None,
-                        robot: Any | None = None):
+                        robot: Any | None = None, support_plane: str = "scene"):
     """The reference for a :class:`ctcs.TaskSpec` and a selected configuration.
 
     surface: the selected :class:`ctcs.scene.Surface` (None: ground only). p_e^d is given in
     the surface's support frame by the task: world = stance point + R_support p_e^d. Without a
     surface the EE position of q_ref is used. Sticking tasks hold the support still (μ_s);
-    walking tasks slide it (μ_k against v_b^d)."""
+    walking tasks slide it (μ_k against v_b^d).
+
+    support_plane: "scene" — the contact point is driven onto the surface's plane as the scene
+    places it (right when the state is the truth: ``ctcs sim``); "observed" — no plane point,
+    the contact point keeps the distance it is observed at (right for an estimated state: leg
+    odometry drifts by millimetres against the scene, and a plane fixed in the world then
+    makes the plan pull the plate out of a wall it is pressed against; docs/controller.md)."""
+    if support_plane not in SUPPORT_PLANES:
+        raise ReferenceError(f"support_plane: must be one of {SUPPORT_PLANES}, got {support_plane!r}")
     if surface is None:
         return make_reference(q_ref, mode=task.mode, ee_wrench=task.ee_wrench,
                               base_velocity_mps=task.base_velocity_mps, support="none",
@@ -120,7 +131,8 @@ def reference_from_task(task: Any, q_ref: np.ndarray, surface: Any | None = None
                           base_velocity_mps=task.base_velocity_mps,
                           support="sticking" if task.mode == "sticking" else "sliding",
                           support_frame=surface.robot_point, support_normal=surface.normal,
-                          support_point_m=surface.point_m, mu_static=surface.mu_static, mu_kinetic=surface.mu_kinetic,
+                          support_point_m=surface.point_m if support_plane == "scene" else None,
+                          mu_static=surface.mu_static, mu_kinetic=surface.mu_kinetic,
                           t_ref_s=t_ref_s, config=config, robot=robot)
 
 

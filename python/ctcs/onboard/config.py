@@ -9,6 +9,7 @@ from typing import Any
 
 import yaml
 
+from ctcs.control.reference import SUPPORT_PLANES
 from ctcs.paths import configs_dir
 
 __all__ = [
@@ -46,6 +47,13 @@ def _pos(raw: dict[str, Any], key: str, where: str) -> float:
     return float(v)
 
 
+def _choice(raw: dict[str, Any], key: str, where: str, choices: tuple[str, ...]) -> str:
+    v = raw[key]
+    if v not in choices:
+        raise OnboardConfigError(f"{where}.{key}: expected one of {list(choices)}, got {v!r}")
+    return str(v)
+
+
 def _int(raw: dict[str, Any], key: str, where: str, lo: int) -> int:
     v = raw[key]
     if type(v) is not int or v < lo:
@@ -76,6 +84,7 @@ class ControllerSettings:
     place_timeout_s: float
     place_tolerance_rad: float
     stance_force_min_N: float
+    support_plane: str
     apply_timeout_s: float
     remote_queue_size: int
     selection: SelectionSettings
@@ -177,8 +186,8 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
                                              "status_period_s"})
     c = _section(top["controller"], "controller", {
         "status_period_s", "state_timeout_s", "arm_command_period_s", "startup_timeout_s",
-        "place_timeout_s", "place_tolerance_rad", "stance_force_min_N", "selection",
-        "apply_timeout_s", "remote_queue_size"})
+        "place_timeout_s", "place_tolerance_rad", "stance_force_min_N", "support_plane",
+        "selection", "apply_timeout_s", "remote_queue_size"})
     s = _section(c["selection"], "controller.selection",
                  {"method", "candidates_per_surface", "seed", "timeout_s"})
     u = _section(top["up"], "up", {"stop_timeout_s", "ready_timeout_s"})
@@ -191,6 +200,7 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
         **{k: _pos(c, k, "controller") for k in (
             "status_period_s", "state_timeout_s", "arm_command_period_s", "startup_timeout_s",
             "place_timeout_s", "place_tolerance_rad", "stance_force_min_N", "apply_timeout_s")},
+        support_plane=_choice(c, "support_plane", "controller", SUPPORT_PLANES),
         remote_queue_size=_int(c, "remote_queue_size", "controller", 1), selection=sel)
     if ctl.status_period_s > 0.1:
         raise OnboardConfigError("controller.status_period_s: status must be published at >= 10 Hz")

@@ -313,6 +313,7 @@ class OnboardProcess:
         with self._lock:
             self._reselections.append(reselection_s)
         return {"task_seq": switch.seq, "surface": result["surface"],
+                "q": result["candidate"]["q"],
                 "objective": result["objective"], "selection_s": round(out.wall_s, 6),
                 "reselection_s": round(reselection_s, 6), "mode": self.mode}
 
@@ -416,6 +417,8 @@ class OnboardProcess:
         self._reference = self._stand_reference()
         self._controller = Controller(self._reference, mode="realtime", config=self.ctrl_config,
                                       robot=self.robot, ground_mu=self.scene.ground_mu)
+        # the first plan now (the loop's clock starts at 0 with the first state)
+        self._controller.prime(0.0, self.q_start, np.zeros(self.robot.nv))
 
     def _tracking_errors(self, q: np.ndarray, cmd: Any) -> dict[str, Any]:
         ref = self._reference
@@ -452,9 +455,16 @@ class OnboardProcess:
         q_c = np.asarray(result["candidate"]["q"], dtype=float)
         surface = self.scene.surface(result["surface"])
         ref = reference_from_task(task, q_c, surface, t_ref_s=self._t_now_s,
-                                  config=self.ctrl_config, robot=self.robot)
+                                  config=self.ctrl_config, robot=self.robot,
+                                  support_plane=self.settings.support_plane)
         ctrl = Controller(ref, mode="realtime", config=self.ctrl_config, robot=self.robot,
                           ground_mu=self.scene.ground_mu)
+        # The first (cold) plan is solved here, not in the control loop: from the stance the
+        # twin is placed at, or on the robot from the current estimate, at rest.
+        with self._lock:
+            q_now = None if self._q_est is None else self._q_est.copy()
+        q_prime = q_c if self.twin or q_now is None else q_now
+        ctrl.prime(self._t_now_s, q_prime, np.zeros(self.robot.nv))
         return ctrl, ref
 
     def _apply_switch(self, sw: _Switch, now: float) -> None:

@@ -240,26 +240,11 @@ class ClosedLoop:
     # ---------------------------------------------------------------- helpers
     def _support_normal_force(self) -> float:
         """Summed normal force [N] between the plate geom and the selected surface geom."""
-        m, d, tm = self.twin.model, self.data, self.twin
-        f6 = np.zeros(6)
-        total = 0.0
-        for k in range(d.ncon):
-            c = d.contact[k]
-            pair = {int(c.geom1), int(c.geom2)}
-            if pair == {int(tm.plate_contact_geom_id), self._surface_geom}:
-                mujoco.mj_contactForce(m, d, k, f6)
-                total += float(f6[0])
-        return total
+        return self.twin.plate_normal_forces_N(self.data).get(self.surface.name, 0.0)
 
     def _support_penetration(self) -> float:
         """Largest penetration depth [m] (≥ 0) of the plate geom into the selected surface."""
-        d, tm = self.data, self.twin
-        depth = 0.0
-        for k in range(d.ncon):
-            c = d.contact[k]
-            if {int(c.geom1), int(c.geom2)} == {int(tm.plate_contact_geom_id), self._surface_geom}:
-                depth = max(depth, -float(c.dist))
-        return depth
+        return self.twin.plate_penetration(self.data, self._surface_geom)[0]
 
     def _push_force(self, t: float) -> np.ndarray:
         f = np.zeros(3)

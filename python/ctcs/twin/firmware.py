@@ -26,10 +26,13 @@ position-speed mode as modelled here: a reference ``q_ref`` slews toward the tar
 ``speed % × v_max`` (v_max: the URDF velocity limit, 3 rad/s, estimated; 0 % counts as
 1 %), and each joint applies ::
 
-    τ = g_arm(q) + kp (q_ref − q) + kd (dq_ref − dq)        clipped to ±torque_limit
+    τ = g_arm(q) + kp e + ki ∫e dt + kd (dq_ref − dq),   e = q_ref − q,   clipped to ±torque_limit
 
 with g_arm the arm rows of Pinocchio's generalized gravity at the measured configuration
-(base attitude included). Without targets (a disabled joint, or e-stop) the joints are
+(base attitude included). The integral term is the servo's integral action (a position
+loop holds its target under a steady load: a 20 N end-effector load otherwise deflects a
+PD arm by ~0.1 rad, 3 cm at the tool); it is clamped to ±``integral_limit_fraction`` of the
+torque limit (anti-windup) and reset whenever the joints leave the position loop. Without targets (a disabled joint, or e-stop) the joints are
 only damped: τ = −kd_damp dq. The emulator is fed the measured q, dq and the motor
 current τ / K_t (K_t: ``torque_constant_Nm_per_A``, ESTIMATED).
 """
@@ -111,6 +114,10 @@ class NeroServoParams:
     kp_Nm_per_rad, kd_Nms_per_rad: position-speed mode PD around the slewed reference
     (stiff like a position-controlled arm; with the twin's 0.01 kg·m² armature,
     kd·dt/I ≤ 0.8 < 2 and ω·dt ≤ 0.2 at the 2 ms step, so the explicit PD is stable);
+    ki_Nm_per_rad_s: integral gain of the position loop [N·m/(rad·s)]: kp / 0.2 s, an
+    integral time well above the PD's 1/ω (≤ 0.02 s), so the loop stays a damped PD with a
+    slow integral. ESTIMATED: the firmware's loop gains are not public;
+    integral_limit_fraction: |ki ∫e| ≤ this × the joint's torque limit (anti-windup);
     damping_kd_Nms_per_rad: damping without targets (e-stop, disabled): from the nominal
     posture J2 gives way under gravity at ≈ 1.2 rad/s (measured) instead of dropping;
     torque_constant_Nm_per_A: joint torque per motor current [N·m/A] for the 0x251-0x257
@@ -119,12 +126,18 @@ class NeroServoParams:
 
     kp_Nm_per_rad: tuple[float, ...] = (100.0, 100.0, 80.0, 80.0, 30.0, 30.0, 30.0)
     kd_Nms_per_rad: tuple[float, ...] = (4.0, 4.0, 3.0, 3.0, 0.8, 0.8, 0.8)
+    ki_Nm_per_rad_s: tuple[float, ...] = (500.0, 500.0, 400.0, 400.0, 150.0, 150.0, 150.0)
+    integral_limit_fraction: float = 0.5
     damping_kd_Nms_per_rad: tuple[float, ...] = (5.0, 5.0, 5.0, 5.0, 1.0, 1.0, 1.0)
     torque_constant_Nm_per_A: tuple[float, ...] = (1.0,) * 7
 
     def __post_init__(self) -> None:
-        for name in ("kp_Nm_per_rad", "kd_Nms_per_rad", "damping_kd_Nms_per_rad",
-                     "torque_constant_Nm_per_A"):
+        if not (math.isfinite(self.integral_limit_fraction)
+                and 0.0 <= self.integral_limit_fraction <= 1.0):
+            raise ValueError(f"NeroServoParams.integral_limit_fraction: expected a number in "
+                             f"[0, 1], got {self.integral_limit_fraction!r}")
+        for name in ("kp_Nm_per_rad", "kd_Nms_per_rad", "ki_Nm_per_rad_s",
+                     "damping_kd_Nms_per_rad", "torque_constant_Nm_per_A"):
             zero_ok = name != "torque_constant_Nm_per_A"  # it divides the torque
             object.__setattr__(self, name, _positive("NeroServoParams", name,
                                                      getattr(self, name), 7, zero_ok))
@@ -159,6 +172,13 @@ class Go2MotorCommand:
         m = msg.motor_cmd[:GO2_NUM_MOTORS]
         return cls(mode=[c.mode for c in m], q=[c.q for c in m], dq=[c.dq for c in m],
                    tau=[c.tau for c in m], kp=[c.kp for c in m], kd=[c.kd for c in m])
+
+    def holding(self, q_rad: np.ndarray) -> Go2MotorCommand:
+        """This command with its position targets moved to q_rad (12,) [rad] and zero target
+        speeds (modes, gains and τ_ff kept): what the twin's placement does to the command in
+        force, so that the motors hold the placed joints until the next ``LowCmd_``."""
+        return Go2MotorCommand(mode=self.mode, q=np.asarray(q_rad, dtype=float).copy(),
+                               dq=np.zeros(GO2_NUM_MOTORS), tau=self.tau, kp=self.kp, kd=self.kd)
 
     @classmethod
     def damping(cls, kd_Nms_per_rad: float) -> Go2MotorCommand:
@@ -265,6 +285,7 @@ class NeroFirmware:
         self.v_max_rad_s = robot.model.velocityLimit[self._v_idx].copy()
         p = self.params
         self._kp, self._kd = np.array(p.kp_Nm_per_rad), np.array(p.kd_Nms_per_rad)
+        self._ki = np.array(p.ki_Nm_per_rad_s)
         self._kd_damp = np.array(p.damping_kd_Nms_per_rad)
         self._kt = np.array(p.torque_constant_Nm_per_A)
         self._pin_data = robot.model.createData()
@@ -276,6 +297,7 @@ class NeroFirmware:
         self.emulator = NeroEmulator(emulator_config, measure=self._measure)
         self._data: mujoco.MjData | None = None
         self.q_ref: np.ndarray | None = None   #: slewed reference (7,) [rad], None: damping
+        self.integral_Nm = np.zeros(7)          #: integral term ki ∫e dt (7,) [N·m]
         self.tau_Nm = np.zeros(7)               #: last applied torques (7,) [N·m], J1..J7
         self.gravity_Nm = np.zeros(7)           #: last gravity feed-forward (7,) [N·m]
 
@@ -303,6 +325,7 @@ class NeroFirmware:
         else:
             if self.q_ref is None:  # (re)entering the position loop: start where the arm is
                 self.q_ref = q.copy()
+                self.integral_Nm = np.zeros(7)
             speed = max(1, self.emulator.state.speed_percent) / 100.0
             step = speed * self.v_max_rad_s * dt_s
             delta = np.clip(np.asarray(targets) - self.q_ref, -step, step)
@@ -311,7 +334,10 @@ class NeroFirmware:
             g = pin.computeGeneralizedGravity(self.robot.model, self._pin_data,
                                               qpos_mj_to_pin(data.qpos))
             self.gravity_Nm = g[self._v_idx].copy()
-            tau = self.gravity_Nm + self._kp * (self.q_ref - q) + self._kd * (dq_ref - dq)
+            e = self.q_ref - q
+            cap = self.params.integral_limit_fraction * self.torque_limit_Nm
+            self.integral_Nm = np.clip(self.integral_Nm + self._ki * e * dt_s, -cap, cap)
+            tau = self.gravity_Nm + self._kp * e + self.integral_Nm + self._kd * (dq_ref - dq)
         tau = np.clip(tau, -self.torque_limit_Nm, self.torque_limit_Nm)
         data.ctrl[self.actuator_ids] = tau
         self.tau_Nm = tau

@@ -243,6 +243,59 @@ class TwinModel:
         t = data.sensordata[self.sensor_slices["ee_torque"]]
         return -np.concatenate([R @ f, R @ t])
 
+    # ---------------------------------------------------------------- plate contact
+    def plate_penetration(self, data: mujoco.MjData,
+                          surface_geom_id: int | None = None) -> tuple[float, np.ndarray]:
+        """The deepest penetration [m] (≥ 0) of the plate's contact geom into a support surface
+        (any, or only ``surface_geom_id``) and the unit world direction that moves the robot
+        out of it (zeros without penetration). Reads ``data.contact`` (after mj_forward)."""
+        surfaces = (set(int(g) for g in self.surface_geom_ids.values()) if surface_geom_id is None
+                    else {int(surface_geom_id)})
+        plate = int(self.plate_contact_geom_id)
+        depth, out = 0.0, np.zeros(3)
+        for k in range(data.ncon):
+            c = data.contact[k]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if -float(c.dist) <= depth or not ({g1, g2} & surfaces and plate in (g1, g2)):
+                continue
+            n = np.array(c.frame[:3], dtype=float)  # from geom1 to geom2
+            depth, out = -float(c.dist), (n if g2 == plate else -n)
+        return depth, out
+
+    def plate_normal_forces_N(self, data: mujoco.MjData) -> dict[str, float]:
+        """Summed normal contact force [N] between the plate's contact geom and each support
+        surface it touches (surface name → force; surfaces without contact are absent).
+        Reads ``data.contact`` and the constraint forces (after mj_forward or mj_step)."""
+        name_of = {int(g): n for n, g in self.surface_geom_ids.items()}
+        plate = int(self.plate_contact_geom_id)
+        out: dict[str, float] = {}
+        f6 = np.zeros(6)
+        for k in range(data.ncon):
+            c = data.contact[k]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            other = g2 if g1 == plate else g1 if g2 == plate else None
+            if other is None or other not in name_of:
+                continue
+            mujoco.mj_contactForce(self.model, data, k, f6)
+            out[name_of[other]] = out.get(name_of[other], 0.0) + float(f6[0])
+        return out
+
+    def back_off_plate(self, data: mujoco.MjData, iterations: int = 3) -> float:
+        """Move the robot (base translation) out of the plate's deepest penetration into a
+        support surface along the contact normal, ``iterations`` times at most (a tilted plate
+        box touches with a corner; C1 puts the contact point, not the corner, on the plane).
+        Calls mj_forward; returns the distance moved [m]."""
+        moved = 0.0
+        mujoco.mj_forward(self.model, data)
+        for _ in range(iterations):
+            depth, n = self.plate_penetration(data)
+            if depth <= 0.0:
+                break
+            data.qpos[self.base_qpos_adr:self.base_qpos_adr + 3] += depth * n
+            moved += depth
+            mujoco.mj_forward(self.model, data)
+        return moved
+
     # ---------------------------------------------------------------- explicit friction
     def apply_explicit_friction(self, data: mujoco.MjData) -> float:
         """Kinetic (Coulomb) friction of the surfaces in ``explicit_friction_mu``: for each of

@@ -17,9 +17,20 @@
 * ``ctcs/twin/place`` (subscribed, twin only — the robot has no such key):
   ``{"q": [nq numbers]}`` (Pinocchio configuration [m, xyzw, rad]; optional
   ``"schema": "ctcs.twin.place/1"``): at the next step boundary the robot is put at ``q``
-  with zero velocity. It stands in for the approach walk to a selected stance, which the
+  with zero velocity, its base moved out of any plate penetration along the contact normal
+  (C1 puts the contact point on the plane; a tilted plate box can reach in with a corner),
+  and both firmwares hold the placed joints until new commands arrive (the Go2 command in
+  force is re-targeted to the placed leg joints with zero speed; the NERO targets become the
+  placed arm joints). It stands in for the approach walk to a selected stance, which the
   controller does not perform (docs/protocols.md §7); refused payloads count in
   ``place_rejected``. :meth:`TwinProcess.place` does the same locally.
+* ``ctcs/twin/truth`` (published, twin only): the ground truth every ``truth_period_steps``
+  physics steps (default 10: 50 Hz of simulated time), JSON ``{"schema": "ctcs.twin.truth/1",
+  "t_s": simulated time [s], "q": [nq], "v": [nv], "plate_normal_force_N": {surface: N}}``
+  (q, v in Pinocchio's conventions [m, xyzw, rad; m/s, rad/s, base twist in the base frame];
+  the plate's summed normal contact force per touched surface, from step k's acceleration
+  stage like the touch sensors): what the robot cannot
+  measure, for judging the leg odometry and the support the controller holds.
 * ``start_on_command``: the physics stay frozen at q0 (state and feedback are still
   published, simulated time runs) until the first valid ``LowCmd_`` arrives, so a stack
   whose controller takes seconds to start finds the robot standing.
@@ -30,7 +41,10 @@ One physics step k → k+1 (2 ms) at the boundary t_k = k·dt:
    command is stamped with step k, which makes lockstep runs deterministic);
 2. received CAN frames are handed to the NERO firmware;
 3. Go2 watchdog: a command stamped k_c is applied while k − k_c < lost_command_s / dt
-   (25 steps = 50 ms); after that, and before the first command, the motors damp
+   (25 steps = 50 ms) in lockstep, and while it is younger than lost_command_s of wall
+   clock in real time (the commands come at the wall clock's pace; a twin catching up after
+   a late stretch simulates faster than that and would trip on commands that are on time);
+   after that, and before the first command, the motors damp
    (kp 0, kd ``damping_kd_Nms_per_rad``). A fresh valid command ends the damping at once
    (no latch: latching is the controller-side link's job);
 4. the firmware laws are evaluated on x_k and written to ``ctrl``; ``mj_step2`` then
@@ -98,6 +112,8 @@ __all__ = [
     "LOAD_SCHEMA",
     "PLACE_KEY",
     "PLACE_SCHEMA",
+    "TRUTH_KEY",
+    "TRUTH_SCHEMA",
     "LoadPayloadError",
     "TwinCounters",
     "TwinProcess",
@@ -118,6 +134,10 @@ MAX_LOAD_PAYLOAD_BYTES = 4096
 PLACE_KEY = "ctcs/twin/place"
 #: Version of the placement payload (``schema`` optional; absent means this one).
 PLACE_SCHEMA = "ctcs.twin.place/1"
+#: Zenoh key of the twin's ground truth (published, JSON).
+TRUTH_KEY = "ctcs/twin/truth"
+#: Version of the ground-truth payload.
+TRUTH_SCHEMA = "ctcs.twin.truth/1"
 
 
 class LoadPayloadError(ValueError):
@@ -224,8 +244,9 @@ class TwinProcessConfig:
     can: the NERO bus (default python-can ``virtual``, channel ``nero``);
     support_friction: None picks it from the task (:func:`support_friction_for`);
     lowstate_period_steps: publish ``LowState_`` every this many physics steps (1: 500 Hz);
+    truth_period_steps: publish the ground truth every this many physics steps (10: 50 Hz);
     max_lag_s: real-time mode re-anchors its clock when this far behind [s];
-    lowcmd_key, lowstate_key, load_key, place_key: zenoh keys; start_on_command: freeze
+    lowcmd_key, lowstate_key, load_key, place_key, truth_key: zenoh keys; start_on_command: freeze
     the physics at q0 until the first valid ``LowCmd_``; go2, nero: firmware parameters;
     nero_emulator: CAN rates and tolerance (None: defaults, joint limits from the URDF).
     """
@@ -234,11 +255,13 @@ class TwinProcessConfig:
     can: CanConfig = field(default_factory=lambda: CanConfig(interface="virtual"))
     support_friction: SupportFriction | None = None
     lowstate_period_steps: int = 1
+    truth_period_steps: int = 10
     max_lag_s: float = 0.1
     lowcmd_key: str = LOWCMD_KEY
     lowstate_key: str = LOWSTATE_KEY
     load_key: str = LOAD_KEY
     place_key: str = PLACE_KEY
+    truth_key: str = TRUTH_KEY
     start_on_command: bool = False
     go2: Go2FirmwareParams = field(default_factory=Go2FirmwareParams)
     nero: NeroServoParams = field(default_factory=NeroServoParams)
@@ -248,14 +271,15 @@ class TwinProcessConfig:
         if self.support_friction not in (None, "static", "kinetic"):
             raise ValueError(f"support_friction must be None, 'static' or 'kinetic', "
                              f"got {self.support_friction!r}")
-        if type(self.lowstate_period_steps) is not int or self.lowstate_period_steps < 1:
-            raise ValueError(f"lowstate_period_steps must be an int >= 1, "
-                             f"got {self.lowstate_period_steps!r}")
+        for name in ("lowstate_period_steps", "truth_period_steps"):
+            n = getattr(self, name)
+            if type(n) is not int or n < 1:
+                raise ValueError(f"{name} must be an int >= 1, got {n!r}")
         if not (math.isfinite(self.max_lag_s) and self.max_lag_s > 0):
             raise ValueError(f"max_lag_s must be > 0, got {self.max_lag_s}")
         if type(self.start_on_command) is not bool:
             raise ValueError(f"start_on_command must be a bool, got {self.start_on_command!r}")
-        for name in ("lowcmd_key", "lowstate_key", "load_key", "place_key"):
+        for name in ("lowcmd_key", "lowstate_key", "load_key", "place_key", "truth_key"):
             key = getattr(self, name)
             if not isinstance(key, str) or not key or any(c in key for c in "*$?#"):
                 raise ValueError(f"{name} must be a zenoh key without wildcards, got {key!r}")
@@ -386,9 +410,12 @@ class TwinProcess:
         self._k = 0                                    # physics steps taken
         self._cmd: Go2MotorCommand | None = None       # last accepted command
         self._cmd_step = 0                             # boundary at which it took effect
+        self._cmd_wall_s = -math.inf                   # its receipt, wall clock [s]
+        self._paced = False                            # inside run(paced=True)
         self._commanded = False                        # a fresh command was in force last step
         self._lock = threading.Lock()
         self._pending_cmd: Go2MotorCommand | None = None
+        self._pending_cmd_wall_s = -math.inf
         self._pending_load: np.ndarray | None = None
         self._pending_place: np.ndarray | None = None
         self._frozen_steps = 0
@@ -402,9 +429,12 @@ class TwinProcess:
         self._session = open_session(cfg.zenoh)
         self._subscribers: list[BytesSubscriber] = []
         self._publisher: BytesPublisher | None = None
+        self._truth_publisher: BytesPublisher | None = None
+        self._plate_forces: dict[str, float] = {}   # of the last truth step's acceleration stage
         self._port: CanPort | None = None
         try:
             self._publisher = BytesPublisher(self._session, cfg.lowstate_key)
+            self._truth_publisher = BytesPublisher(self._session, cfg.truth_key)
             self._subscribers.append(BytesSubscriber(self._session, cfg.lowcmd_key,
                                                      self._on_lowcmd))
             self._subscribers.append(BytesSubscriber(self._session, cfg.load_key, self._on_load))
@@ -449,6 +479,7 @@ class TwinProcess:
         cmd = Go2MotorCommand.from_lowcmd(msg)
         with self._lock:
             self._pending_cmd = cmd
+            self._pending_cmd_wall_s = time.perf_counter()
             self._count["lowcmd_received"] += 1
 
     def _on_load(self, payload: bytes) -> None:
@@ -512,7 +543,18 @@ class TwinProcess:
     @property
     def go2_damping(self) -> bool:
         """True when the next step applies damping (no command, or the last is stale)."""
-        return self._cmd is None or self._k - self._cmd_step >= self._lost_steps
+        if self._cmd is None:
+            return True
+        if self._paced:
+            return time.perf_counter() - self._cmd_wall_s >= self.config.go2.lost_command_s
+        return self._k - self._cmd_step >= self._lost_steps
+
+    def truth_payload(self) -> bytes:
+        """The ``ctcs/twin/truth`` document of the current state (see the module docstring)."""
+        q, v = self.pin_state()
+        return json.dumps({"schema": TRUTH_SCHEMA, "t_s": self.time_s, "q": q.tolist(),
+                           "v": v.tolist(),
+                           "plate_normal_force_N": self._plate_forces}).encode()
 
     def pin_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(q (nq,), v (nv,)) of the twin in Pinocchio's conventions."""
@@ -547,6 +589,21 @@ class TwinProcess:
         )
 
     # ------------------------------------------------------------------ stepping
+    def _place_now(self, q: np.ndarray) -> None:
+        """Put the robot at q with zero velocity, out of any plate penetration, with both
+        firmwares holding the placed joints (a command received in the same step is
+        re-targeted too: it was computed before the placement)."""
+        d = self.data
+        self.twin.set_pin_state(d, q)
+        backoff = self.twin.back_off_plate(d)
+        self.nero.q_ref = None  # the arm's slewed reference restarts where it now is
+        self.nero.emulator.hold_position()
+        if self._cmd is not None:
+            self._cmd = self._cmd.holding(self.go2.joint_state(d)[0])
+        log.info("twin placed at base %s (plate backed off %.2f mm)",
+                 np.round(d.qpos[self.twin.base_qpos_adr:self.twin.base_qpos_adr + 3], 4).tolist(),
+                 1e3 * backoff)
+
     def step(self, n: int = 1) -> None:
         """Advance n physics steps (n × dt of simulated time), lockstep."""
         if self._closed:
@@ -561,15 +618,13 @@ class TwinProcess:
             # 1. inputs received since the last boundary
             with self._lock:
                 cmd, self._pending_cmd = self._pending_cmd, None
+                cmd_wall_s = self._pending_cmd_wall_s
                 load, self._pending_load = self._pending_load, None
                 place, self._pending_place = self._pending_place, None
-            if place is not None:
-                self.twin.set_pin_state(d, place)
-                self.nero.q_ref = None  # the arm's slewed reference restarts where it now is
-                mujoco.mj_forward(m, d)
-                log.info("twin placed at base %s", np.round(place[:3], 4).tolist())
             if cmd is not None:
-                self._cmd, self._cmd_step = cmd, self._k
+                self._cmd, self._cmd_step, self._cmd_wall_s = cmd, self._k, cmd_wall_s
+            if place is not None:
+                self._place_now(place)
             if load is not None:
                 self.twin.set_ee_wrench(d, load)
                 self._ee_load = load
@@ -592,6 +647,10 @@ class TwinProcess:
                 self.go2.apply(None if damping else self._cmd, d)
                 self.nero.apply(d, self.dt_s)
                 mujoco.mj_step2(m, d)
+                if (self._k + 1) % self.config.truth_period_steps == 0:
+                    # contacts and their forces of the same acceleration stage (mj_step1 below
+                    # rebuilds the contacts for x_{k+1} before their forces are solved)
+                    self._plate_forces = self.twin.plate_normal_forces_N(d)
                 mujoco.mj_step1(m, d)
             self._k += 1
             # 5. outputs at t_{k+1}
@@ -601,6 +660,8 @@ class TwinProcess:
                 self._lowstate_published += 1
             for frame in self.nero.emulator.step(t):
                 port.send(frame, timeout_s=0.0)
+            if self._k % self.config.truth_period_steps == 0 and self._truth_publisher is not None:
+                self._truth_publisher.put(self.truth_payload())
 
     def run_lockstep(self, duration_s: float) -> TwinRunReport:
         """Advance round(duration_s / dt) steps as fast as possible (deterministic)."""
@@ -621,21 +682,25 @@ class TwinProcess:
         late = slips = 0
         w0 = time.perf_counter()
         anchor_wall, anchor_k = w0, k0
-        while n_max is None or self._k - k0 < n_max:
-            if stop_event is not None and stop_event.is_set():
-                break
-            self.step(1)
-            if not paced:
-                continue
-            deadline = anchor_wall + (self._k - anchor_k) * self.dt_s
-            now = time.perf_counter()
-            if now > deadline:
-                late += 1
-                if now - deadline > self.config.max_lag_s:
-                    slips += 1
-                    anchor_wall, anchor_k = now, self._k
-            else:
-                time.sleep(deadline - now)
+        self._paced = paced
+        try:
+            while n_max is None or self._k - k0 < n_max:
+                if stop_event is not None and stop_event.is_set():
+                    break
+                self.step(1)
+                if not paced:
+                    continue
+                deadline = anchor_wall + (self._k - anchor_k) * self.dt_s
+                now = time.perf_counter()
+                if now > deadline:
+                    late += 1
+                    if now - deadline > self.config.max_lag_s:
+                        slips += 1
+                        anchor_wall, anchor_k = now, self._k
+                else:
+                    time.sleep(deadline - now)
+        finally:
+            self._paced = False
         wall = time.perf_counter() - w0
         self._late_steps += late
         self._clock_slips += slips
@@ -661,11 +726,13 @@ class TwinProcess:
                 s.close()
             except Exception:  # a half-closed session must not stop the shutdown
                 log.exception("closing subscriber %s failed", s.key)
-        if self._publisher is not None:
+        for pub in (self._publisher, self._truth_publisher):
+            if pub is None:
+                continue
             try:
-                self._publisher.close()
+                pub.close()
             except Exception:
-                log.exception("closing the lowstate publisher failed")
+                log.exception("closing publisher %s failed", pub.key)
         try:
             self._session.close()
         except Exception:
