@@ -67,16 +67,36 @@ def test_realtime_worker_hands_over_plans_and_counts_misses(robot, cfg):
         assert ctrl.wait_idle(10.0)
         ctrl.step(period + dt, q0, np.zeros(robot.nv))
         assert ctrl.stats.solves == 2 and ctrl.stats.replans == 2
-    # A deadline no solve can meet: every solve is counted as missed, the plan stays the hold plan.
+    # A deadline no solve can meet: the first plan has none (nothing earlier to keep) and is
+    # solved; every later solve is counted as missed and the first plan stays in force.
     tight = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, solve_deadline_s=1e-6))
     with Controller(ref, mode="realtime", config=tight) as ctrl:
         for i in range(3):
             ctrl.step(i * cfg.loop.replan_period_s, q0, np.zeros(robot.nv))
             assert ctrl.wait_idle(10.0)
         st = ctrl.stats
-        assert st.deadline_misses == 3 and st.solves == 3
+        assert st.deadline_misses == 2 and st.solves == 3
         assert st.last_plan_status == "deadline_missed"
-        assert ctrl.plan.status == "hold"
+        assert ctrl.plan.status != "hold" and ctrl.plan.t0_s == 0.0
+
+
+def test_prime_solves_the_first_plan_off_the_loop(robot, cfg):
+    q0 = robot.nominal_stand
+    ref = make_reference(q0)
+    tight = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, solve_deadline_s=1e-6))
+    with Controller(ref, mode="realtime", config=tight) as ctrl:
+        ctrl.prime(0.0, q0, np.zeros(robot.nv))
+        assert ctrl.stats.solves == 1 and ctrl.stats.deadline_misses == 0
+        assert ctrl.plan.fresh and ctrl.plan.t0_s == 0.0
+        # the first step does not solve again (the next replan is one period later) ...
+        cmd = ctrl.step(0.01, q0, np.zeros(robot.nv))
+        assert cmd.status == "optimal" and ctrl.stats.replans == 1
+        # ... and the next replan goes to the worker (and misses this deadline)
+        ctrl.step(cfg.loop.replan_period_s, q0, np.zeros(robot.nv))
+        assert ctrl.wait_idle(10.0)
+        assert ctrl.stats.replans == 2 and ctrl.stats.deadline_misses == 1
+    with pytest.raises(ControllerError, match="NaN"):
+        Controller(ref, mode="realtime").prime(0.0, q0, np.full(robot.nv, np.nan))
 
 
 def test_controller_rejects_bad_input(robot):
@@ -138,3 +158,30 @@ def test_reference_from_task_and_bad_references(robot):
         make_reference(np.zeros(5))
     with pytest.raises(ReferenceError, match="ee_wrench"):
         make_reference(robot.nominal_stand, ee_wrench=[0, 0, np.inf, 0, 0, 0])
+
+
+def test_two_controllers_solve_at_once_in_one_process(robot):
+    """Ipopt's sequential MUMPS keeps global state: concurrent solves crashed the onboard
+    process (a new controller primed while the previous one's worker solved). Solves are
+    serialised by a process-wide lock; both controllers get their plans."""
+    import threading
+
+    q0 = robot.nominal_stand
+    ctrls = [Controller(make_reference(q0)) for _ in range(2)]
+    errors: list[BaseException] = []
+
+    def run(c: Controller) -> None:
+        try:
+            for i in range(3):
+                c.prime(0.1 * i, q0, np.zeros(robot.nv))
+        except BaseException as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=run, args=(c,)) for c in ctrls]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60.0)
+    assert not errors, errors
+    for c in ctrls:
+        assert c.stats.solves == 3 and c.stats.failures == 0 and c.plan.fresh

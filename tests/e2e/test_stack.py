@@ -297,29 +297,46 @@ def _tracking(stack, seq: int) -> dict:
 def _check_stance_taken(st: dict, surface: str) -> None:
     assert st["surface"] == surface, st
     tr = st["tracking"]
-    assert tr["base_height_m"] > 0.2, tr               # up, not on its belly
-    assert tr["base_position_error_m"] < 0.05, tr      # at the selected stance
+    assert tr["base_height_m"] > 0.15, tr              # up, not on its belly
+    assert tr["base_position_error_m"] < 0.03, tr      # at the selected stance (estimate)
 
 
-def _check_holding(stack, surface: str, seq: int, hold_s: float) -> None:
+def _check_holding(stack, ack, hold_s: float) -> None:
+    """Over hold_s of simulated time the twin's ground truth stays at the selected stance,
+    leaning on the selected support, without sinking; status keeps flowing meanwhile."""
+    import numpy as np
+
+    surface, seq = ack.result["surface"], ack.result["task_seq"]
+    q_c = np.array(ack.result["q"])
     seq0 = stack.status.latest.seq
+    time.sleep(0.5)                                   # placement transient
+    t0 = stack.truth.latest()["t_s"]
     time.sleep(hold_s)
     st = stack.status.latest
     assert st.seq > seq0 + 5                          # status kept flowing
     s = st.status
     assert s["mode"] == "tracking" and s["surface"] == surface and s["task_seq"] == seq, s
     assert s["solve"]["solves"] > 0 and s["watchdog"]["state_fresh"], s
-    # Not fallen. (The real-time controller lets the leaning stance sink by a few cm/s on
-    # this machine; the same happens without the stack, see docs/protocols.md §7.)
-    assert s["tracking"]["base_height_m"] > 0.1, s["tracking"]
+    window = stack.truth.since(t0)
+    assert len(window) >= 10, len(window)
+    base = np.array([d["q"][:3] for d in window])
+    err = np.linalg.norm(base - q_c[:3], axis=1)
+    # Measured on a loaded 2-core machine: ≤ 5 mm from the candidate, ≤ 2 mm of height drift
+    # over 6 s (bounds 4×); the plate pressed on the wall in every sample (~15 N), on the
+    # 0.22 m rail (box plate on a bar) in ~87 % of them at 6–16 N.
+    assert err.max() < 0.02, (err.max(), base[-1], q_c[:3])
+    assert abs(base[-1, 2] - base[0, 2]) < 0.008, base[:, 2]
+    touching = [d["plate_normal_force_N"].get(surface, 0.0) > 0.5 for d in window]
+    assert np.mean(touching) > 0.6, [d["plate_normal_force_N"] for d in window][-20:]
 
 
 def test_task_takes_the_selected_support_and_holds(stack):
     ack = stack.put_task(TASK_A)
     assert ack.ok, ack.document
     surface, seq = ack.result["surface"], ack.result["task_seq"]
+    assert len(ack.result["q"]) == 26
     _check_stance_taken(_tracking(stack, seq), surface)
-    _check_holding(stack, surface, seq, 2.0)
+    _check_holding(stack, ack, 2.0)
 
 
 def test_changed_task_triggers_reselection(stack):
@@ -329,14 +346,10 @@ def test_changed_task_triggers_reselection(stack):
     seq = ack.result["task_seq"]
     assert seq == before + 1 and ack.result["reselection_s"] > 0
     st = _tracking(stack, seq)
-    # The new task is tracked on the reselected surface. (Stance quality is checked for the
-    # first task only: the stack lets leaning stances sink — issue 6, open — and after a
-    # second placement the height/position bounds failed 1 run in 2 on a loaded machine.)
-    assert st["surface"] == ack.result["surface"], st
-    assert st["tracking"]["base_height_m"] > 0.1, st["tracking"]   # up, not fallen
+    _check_stance_taken(st, ack.result["surface"])
     assert st["task"]["ee_wrench"][2] == pytest.approx(-50.0)
     assert st["reselection_s"]["count"] == 2
-    _check_holding(stack, ack.result["surface"], seq, 1.0)
+    _check_holding(stack, ack, 2.0)
 
 
 def test_estop_stops_it(stack):

@@ -356,7 +356,7 @@ def test_e_load_from_zenoh_appears_in_the_wrist_sensor(rig):
     n = p.counters.load_updates
     rig.load.put(json.dumps({"ee_wrench": wrench}).encode())
     assert _wait(lambda: p.counters.load_updates == n + 1)
-    rig.hold(0.2)
+    rig.hold(1.0)  # the arm's servo integral (0.2 s) settles: the sensor reads a still arm
     np.testing.assert_array_equal(p.ee_load, wrench)
     np.testing.assert_allclose(p.twin.measured_ee_wrench(p.data), wrench, atol=1e-3)
     bad = [b"{", b'{"ee_wrench": [1, 2, 3]}', b'{"ee_wrench": [NaN, 0, 0, 0, 0, 0]}',
@@ -460,3 +460,63 @@ def test_cli_lockstep_json_summary(tmp_path):
         with pytest.raises(ValueError, match=match):
             _twin_cli(["twin", "--can-interface", "virtual", "--lockstep", "--duration", "0.01",
                        *argv])
+
+
+def test_arm_servo_holds_its_target_under_a_tool_load(rig):
+    """The NERO position loop has integral action: under a steady 20 N tool load the joints
+    return to their targets (a PD alone deflects ~0.1 rad at J2/J4)."""
+    p, robot = rig.proc, rig.robot
+    q_arm = robot.nominal_stand[7:][robot.joint_order.arm_indices]
+    rig.arm_hold(q_arm)
+    rig.hold(0.1)
+    p.set_ee_load([0.0, 15.0, -20.0, 0.0, 0.0, 0.0])
+    rig.hold(0.05)
+    peak = float(np.max(np.abs(p.data.qpos[p.nero.qpos_adr] - q_arm)))
+    rig.hold(1.5)
+    err = float(np.max(np.abs(p.data.qpos[p.nero.qpos_adr] - q_arm)))
+    assert peak > 5 * err and err < 2e-3, (peak, err)
+    cap = p.config.nero.integral_limit_fraction * p.nero.torque_limit_Nm
+    assert np.all(np.abs(p.nero.integral_Nm) <= cap + 1e-12)
+
+
+def test_placement_backs_out_and_holds_and_truth_is_published(rig, scene):
+    """A placement with the plate reaching 1 cm into the wall is moved out along the wall's
+    normal, and the legs hold the placed joints (the command in force is re-targeted); the
+    ground truth on ctcs/twin/truth reports the placed state and the plate's wall force."""
+    from ctcs.twin.process import TRUTH_KEY
+
+    p, robot = rig.proc, rig.robot
+    truths: list[dict] = []
+    sub = BytesSubscriber(rig.client, TRUTH_KEY, lambda b: truths.append(json.loads(b)))
+    try:
+        rig.arm_hold(robot.nominal_stand[7:][robot.joint_order.arm_indices])
+        rig.hold(0.1)
+        wall = scene.surface("wall")
+        n = np.asarray(wall.normal, dtype=float)            # toward the robot
+        q = robot.nominal_stand.copy()
+        q[:2] = np.asarray(wall.stance_point_m)[:2]
+        p.twin.set_pin_state(p.data, q)
+        mujoco.mj_forward(p.model, p.data)
+        gap = float(n @ (p.data.geom_xpos[p.twin.plate_contact_geom_id] - np.asarray(wall.point_m)))
+        q[:3] -= (gap + 0.01) * n                           # plate centre 1 cm inside the wall
+        jo = robot.joint_order
+        legs = np.array(jo.leg_indices)
+        q[7 + legs[[2, 5, 8, 11]]] -= 0.03                   # calves: other joints than the stand's
+        p.place(q)
+        p.step(1)
+        pen, _ = p.twin.plate_penetration(p.data)
+        assert pen < 1e-6, pen
+        moved = np.asarray(p.data.qpos[:3]) - q[:3]
+        assert np.linalg.norm(moved) > 0.005 and abs(float(n @ moved)) > 0.005  # along n
+        cmd = p.go2_command
+        np.testing.assert_allclose(cmd.q, jo.legs_tree_to_wire(q[7:][legs]), atol=1e-12)
+        np.testing.assert_array_equal(cmd.dq, 0.0)
+        p.step(20 - p.counters.steps % 10)   # end on a truth step (every 10 steps)
+        assert _wait(lambda: bool(truths) and abs(truths[-1]["t_s"] - p.time_s) < 1e-9)
+        d = truths[-1]
+        assert d["schema"] == "ctcs.twin.truth/1"
+        assert len(d["q"]) == robot.nq and len(d["v"]) == robot.nv
+        np.testing.assert_allclose(d["q"][:3], p.pin_state()[0][:3], atol=1e-9)
+        assert set(d["plate_normal_force_N"]) <= set(scene.names)
+    finally:
+        sub.close()
