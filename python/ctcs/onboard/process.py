@@ -159,6 +159,8 @@ class OnboardProcess:
         self._watchdog_reason: str | None = None
         self._watchdog_trips = 0
         self._rearm_s = -math.inf
+        self._rearm_grace_s = 2.0 * max(config.go2_bridge["status_period_s"],
+                                        config.nero_bridge["status_period_s"])
         self._pending: _Switch | None = None
         self._task_seq = 0
         self._active: dict[str, Any] | None = None      # the accepted task + selection
@@ -516,10 +518,11 @@ class OnboardProcess:
             estop = self._estop
             mode = self._mode
             pending, self._pending = self._pending, None
-            # a bridge's own (latched) watchdog counts too; statuses older than our last
-            # rearm are ignored (the bridge publishes at 10 Hz)
+            # a bridge's own (latched) watchdog counts too; statuses received up to two of
+            # the bridge's status periods after our last rearm may predate it: ignored
             tripped = sorted(n for n, b in self._bridge_status.items()
-                             if b.get("stale") and b["received_s"] > self._rearm_s)
+                             if b.get("stale")
+                             and b["received_s"] > self._rearm_s + self._rearm_grace_s)
         timeout = self.settings.state_timeout_s
         state_fresh = (go2 is not None and nero is not None
                        and now - go2.stamp_s < timeout and now - nero.stamp_s < timeout)
@@ -550,6 +553,8 @@ class OnboardProcess:
                 self._nero_pub.put(encode_relay("rearm"))
                 self._nero_pub.put(encode_relay("enable"))
                 self.estimator.anchor(self._q_est if self._q_est is not None else self.q_start)
+                tripped = []   # computed before this rearm
+                fresh = state_fresh
                 with self._lock:
                     self._watchdog_reason = None
                 self._set_mode("tracking" if self._active is not None else "standing")
