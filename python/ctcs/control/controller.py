@@ -117,10 +117,7 @@ class Controller:
         Real-time users call it before the first :meth:`step`, from the thread that builds the
         controller, so that the control loop never waits for a (cold, slow) first solve; a
         controller that was not primed solves its first plan inside :meth:`step`."""
-        q = self._check(q, self.robot.nq, "q")
-        v = self._check(v, self.robot.nv, "v")
-        if not math.isfinite(t_s):
-            raise ControllerError("t_s: must be finite")
+        q, v = self._check_inputs(t_s, q, v)
         self._replans += 1
         self._solve_now(t_s, q, v, self.config.loop.lockstep_deadline_s)
         self._next_replan = t_s + self.config.loop.replan_period_s
@@ -132,10 +129,7 @@ class Controller:
         replan: False drops a replan that falls due at this tick (fault injection: a lost
         or late plan); it is counted in ``stats.replans_dropped`` and the tracker keeps the
         last accepted plan."""
-        q = self._check(q, self.robot.nq, "q")
-        v = self._check(v, self.robot.nv, "v")
-        if not math.isfinite(t_s):
-            raise ControllerError("t_s: must be finite")
+        q, v = self._check_inputs(t_s, q, v)
         if self._worker_error is not None:
             raise RuntimeError("MPC worker failed") from self._worker_error
         self._steps += 1
@@ -196,6 +190,15 @@ class Controller:
         self.close()
 
     # ------------------------------------------------------------------ internals
+    def _check_inputs(self, t_s: float, q: np.ndarray,
+                      v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q, v) as checked float arrays; t_s must be finite."""
+        q = self._check(q, self.robot.nq, "q")
+        v = self._check(v, self.robot.nv, "v")
+        if not math.isfinite(t_s):
+            raise ControllerError("t_s: must be finite")
+        return q, v
+
     @staticmethod
     def _check(x: np.ndarray, n: int, name: str) -> np.ndarray:
         a = np.asarray(x, dtype=float)

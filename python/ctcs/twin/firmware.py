@@ -286,6 +286,7 @@ class NeroFirmware:
         p = self.params
         self._kp, self._kd = np.array(p.kp_Nm_per_rad), np.array(p.kd_Nms_per_rad)
         self._ki = np.array(p.ki_Nm_per_rad_s)
+        self._integral_cap_Nm = p.integral_limit_fraction * self.torque_limit_Nm
         self._kd_damp = np.array(p.damping_kd_Nms_per_rad)
         self._kt = np.array(p.torque_constant_Nm_per_A)
         self._pin_data = robot.model.createData()
@@ -335,7 +336,7 @@ class NeroFirmware:
                                               qpos_mj_to_pin(data.qpos))
             self.gravity_Nm = g[self._v_idx].copy()
             e = self.q_ref - q
-            cap = self.params.integral_limit_fraction * self.torque_limit_Nm
+            cap = self._integral_cap_Nm
             self.integral_Nm = np.clip(self.integral_Nm + self._ki * e * dt_s, -cap, cap)
             tau = self.gravity_Nm + self._kp * e + self.integral_Nm + self._kd * (dq_ref - dq)
         tau = np.clip(tau, -self.torque_limit_Nm, self.torque_limit_Nm)
