@@ -53,6 +53,9 @@ controller:
     candidates_per_surface: 40     # modest, so a reselection takes seconds (configs/ctcs.yaml: 5000)
     seed: 0
     timeout_s: 120.0               # a selection taking longer is abandoned (error reply)
+    # The selection worker process runs at this niceness: a selection is seconds of work on
+    # every core, and the control loop, the bridges (and the twin) must keep their rates.
+    nice: 10
   apply_timeout_s: 5.0             # a new reference must reach the control loop within this
   remote_queue_size: 8             # pending select/task requests before `busy`
 

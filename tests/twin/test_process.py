@@ -376,6 +376,19 @@ def test_e_load_from_zenoh_appears_in_the_wrist_sensor(rig):
         p.set_ee_load([0.0] * 5)
 
 
+def test_real_time_watchdog_needs_both_clocks():
+    """Real time: a command is lost only when 50 ms passed on the simulated clock and on the
+    wall clock; lockstep: on the simulated clock alone."""
+    from ctcs.twin.process import go2_command_lost
+
+    lost = 25
+    assert not go2_command_lost(24, lost, None, 0.05)
+    assert go2_command_lost(25, lost, None, 0.05)          # lockstep: steps decide
+    assert not go2_command_lost(24, lost, 0.5, 0.05)       # twin descheduled, physics not
+    assert not go2_command_lost(60, lost, 0.03, 0.05)      # twin catching up faster than wall
+    assert go2_command_lost(25, lost, 0.05, 0.05)          # both: the controller went silent
+
+
 def test_lockstep_is_deterministic_and_real_time_is_paced(robot, scene, twin):
     finals = []
     for _ in range(2):
@@ -518,5 +531,8 @@ def test_placement_backs_out_and_holds_and_truth_is_published(rig, scene):
         assert len(d["q"]) == robot.nq and len(d["v"]) == robot.nv
         np.testing.assert_allclose(d["q"][:3], p.pin_state()[0][:3], atol=1e-9)
         assert set(d["plate_normal_force_N"]) <= set(scene.names)
+        c = p.counters
+        assert (d["go2_watchdog_trips"], d["go2_damping_steps"]) == (c.watchdog_trips,
+                                                                     c.damping_steps)
     finally:
         sub.close()

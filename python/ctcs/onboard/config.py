@@ -63,13 +63,15 @@ def _int(raw: dict[str, Any], key: str, where: str, lo: int) -> int:
 
 @dataclass(frozen=True)
 class SelectionSettings:
-    """Selection inside the onboard process: method, candidates per surface, seed, and the
-    longest a selection may take [s]."""
+    """Selection inside the onboard process: method, candidates per surface, seed, the
+    longest a selection may take [s], and the selection worker's niceness (0–19: how much
+    of the CPU it leaves to the real-time loops)."""
 
     method: str
     candidates_per_surface: int
     seed: int
     timeout_s: float
+    nice: int
 
 
 @dataclass(frozen=True)
@@ -189,13 +191,16 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
         "place_timeout_s", "place_tolerance_rad", "stance_force_min_N", "support_plane",
         "selection", "apply_timeout_s", "remote_queue_size"})
     s = _section(c["selection"], "controller.selection",
-                 {"method", "candidates_per_surface", "seed", "timeout_s"})
+                 {"method", "candidates_per_surface", "seed", "timeout_s", "nice"})
     u = _section(top["up"], "up", {"stop_timeout_s", "ready_timeout_s"})
     sel = SelectionSettings(method=str(s["method"]),
                             candidates_per_surface=_int(s, "candidates_per_surface",
                                                         "controller.selection", 1),
                             seed=_int(s, "seed", "controller.selection", 0),
-                            timeout_s=_pos(s, "timeout_s", "controller.selection"))
+                            timeout_s=_pos(s, "timeout_s", "controller.selection"),
+                            nice=_int(s, "nice", "controller.selection", 0))
+    if sel.nice > 19:
+        raise OnboardConfigError(f"controller.selection.nice: expected 0..19, got {sel.nice}")
     ctl = ControllerSettings(
         **{k: _pos(c, k, "controller") for k in (
             "status_period_s", "state_timeout_s", "arm_command_period_s", "startup_timeout_s",

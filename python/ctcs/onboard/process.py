@@ -104,6 +104,8 @@ class _Switch:
     done: threading.Event
     controller: Any = None
     reference: Any = None
+    retired: Any = None      # the controller it replaced: closed by the task handler, since
+                             # joining its MPC worker (mid-solve) would stall the control loop
     applied_s: float | None = None
     error: str | None = None
 
@@ -172,10 +174,13 @@ class OnboardProcess:
         self._placing: tuple[_Switch, np.ndarray, float] | None = None
         self._t0_tick_ms: int | None = None
         self._last_arm_s = -math.inf
-        self._loop = {"ticks": 0, "late_ticks": 0, "max_tick_s": 0.0}
+        self._loop = {"ticks": 0, "late_ticks": 0, "max_tick_s": 0.0,
+                      "max_command_gap_s": 0.0, "command_gaps_over_timeout": 0}
+        self._last_lowcmd_s: float | None = None
+        self._command_timeout_s = float(config.go2_bridge["command_timeout_s"])
 
         self._start_controller()   # before any state arrives: the first tick stays cheap
-        self.selector = SelectionWorker(warmup=True)
+        self.selector = SelectionWorker(warmup=True, nice=self.settings.selection.nice)
         self.session = open_session(config.zenoh_config(zenoh_endpoint))
         self._entities: list[Any] = []
         try:
@@ -293,6 +298,23 @@ class OnboardProcess:
             switch = _Switch(self._task_seq, task, result, received, threading.Event(),
                              controller=ctrl, reference=ref)
             self._pending = switch
+        try:
+            self._await_switch(switch)
+        finally:
+            if switch.retired is not None:   # set by the control loop when it swapped
+                switch.retired.close()
+                switch.retired = None
+        assert switch.applied_s is not None
+        reselection_s = switch.applied_s - received
+        with self._lock:
+            self._reselections.append(reselection_s)
+        return {"task_seq": switch.seq, "surface": result["surface"],
+                "q": result["candidate"]["q"],
+                "objective": result["objective"], "selection_s": round(out.wall_s, 6),
+                "reselection_s": round(reselection_s, 6), "mode": self.mode}
+
+    def _await_switch(self, switch: _Switch) -> None:
+        """Wait until the control loop took ``switch`` and confirmed it (RemoteError if not)."""
         if not switch.done.wait(self.settings.apply_timeout_s):
             with self._lock:
                 taken = self._pending is not switch
@@ -310,14 +332,6 @@ class OnboardProcess:
         if not switch.done.is_set():
             raise RemoteError("the new reference was taken but not confirmed in time",
                               code="apply_timeout")
-        assert switch.applied_s is not None
-        reselection_s = switch.applied_s - received
-        with self._lock:
-            self._reselections.append(reselection_s)
-        return {"task_seq": switch.seq, "surface": result["surface"],
-                "q": result["candidate"]["q"],
-                "objective": result["objective"], "selection_s": round(out.wall_s, 6),
-                "reselection_s": round(reselection_s, 6), "mode": self.mode}
 
     def _handle_estop(self) -> dict[str, Any]:
         with self._lock:
@@ -373,8 +387,26 @@ class OnboardProcess:
 
     # ------------------------------------------------------------------ outputs
     def _send_estop(self) -> None:
-        self._lowcmd_pub.put(self._damping)
+        self._put_lowcmd(self._damping)
         self._nero_pub.put(encode_relay("estop"))
+
+    def _put_lowcmd(self, payload: bytes) -> None:
+        """Publish one leg command; the longest wall-clock gap between two of them, and the
+        gaps longer than the Go2 bridge's ``command_timeout_s`` (which damps the legs on the
+        robot, as the twin's firmware does after 50 ms), go to the status ``loop``."""
+        now = time.monotonic()
+        last, self._last_lowcmd_s = self._last_lowcmd_s, now
+        self._lowcmd_pub.put(payload)
+        if last is None:
+            return
+        gap = now - last
+        with self._lock:
+            self._loop["max_command_gap_s"] = max(self._loop["max_command_gap_s"], gap)
+            if gap > self._command_timeout_s:
+                self._loop["command_gaps_over_timeout"] += 1
+        if gap > self._command_timeout_s:
+            log.warning("%.0f ms between two leg commands (the Go2 bridge damps after %.0f ms)",
+                        1e3 * gap, 1e3 * self._command_timeout_s)
 
     def _send_command(self, cmd: Any, now: float) -> None:
         q = np.asarray(cmd.q_des)
@@ -389,7 +421,7 @@ class OnboardProcess:
             return x[legs][w].tolist()
 
         msg = make_lowcmd(wire(q), wire(dq), wire(kp), wire(kd), wire(tau))
-        self._lowcmd_pub.put(encode_lowcmd(msg))
+        self._put_lowcmd(encode_lowcmd(msg))
         if now - self._last_arm_s >= self.settings.arm_command_period_s - 1e-9:
             self._last_arm_s = now
             self._nero_pub.put(encode_relay("targets", q_rad=q[self._arm_idx].tolist()))
@@ -471,11 +503,9 @@ class OnboardProcess:
 
     def _apply_switch(self, sw: _Switch, now: float) -> None:
         """Swap in the switch's controller; with the twin, place it at the new stance."""
-        old = self._controller
+        sw.retired = self._controller
         self._controller, self._reference = sw.controller, sw.reference
         sw.controller = None
-        if old is not None:
-            old.close()
         q_c = np.asarray(sw.result["candidate"]["q"], dtype=float)
         if self.twin:
             self._load_pub.put(encode_relay_twin_load(sw.task.ee_wrench))
@@ -563,7 +593,7 @@ class OnboardProcess:
                 if pending is not None:
                     pending.error = "watchdog: state is not fresh"
                     pending.done.set()
-                self._lowcmd_pub.put(self._damping)
+                self._put_lowcmd(self._damping)
                 return
         if not fresh:
             ages = ("none" if go2 is None else f"{now - go2.stamp_s:.3f} s",
@@ -575,7 +605,7 @@ class OnboardProcess:
                 self._watchdog_trips += 1
             log.warning("watchdog: %s: damping", reason)
             self._set_mode("watchdog")
-            self._lowcmd_pub.put(self._damping)
+            self._put_lowcmd(self._damping)
             if self._placing is not None:
                 sw = self._placing[0]
                 sw.error = "watchdog tripped while placing"
@@ -589,7 +619,12 @@ class OnboardProcess:
             legs_tree = legs[self.robot.joint_order.tree_from_wire]
             err = float(np.max(np.abs(legs_tree - q_c[self._leg_q_idx])))
             if err > self.settings.place_tolerance_rad and now < deadline:
-                return  # the firmware holds the last command meanwhile
+                # Until the placement shows in the joints, the legs get the new controller's
+                # command at the stance the twin is being put at, at rest: a silent control
+                # loop would let the firmware's 50 ms watchdog damp the legs.
+                t_s = (int(go2.msg.tick) - (self._t0_tick_ms or 0)) / 1000.0
+                self._send_command(self._controller.step(t_s, q_c, np.zeros(self.robot.nv)), now)
+                return
             self.estimator.anchor(q_c)
             self._placing = None
             self._finish_switch(sw, now)

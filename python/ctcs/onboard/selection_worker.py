@@ -40,10 +40,13 @@ class SelectionOutcome:
     wall_s: float
 
 
-def _worker_main(conn: Any, warmup: bool) -> None:  # runs in the child
+def _worker_main(conn: Any, warmup: bool, nice: int) -> None:  # runs in the child
     import logging as _logging
+    import os
 
     _logging.basicConfig(level=_logging.WARNING)
+    if nice:
+        os.nice(nice)   # below the real-time loops of the parent, the bridges and the twin
     from ctcs.selection import select
     from ctcs.task import TaskSpec, preset
 
@@ -77,11 +80,15 @@ class SelectionWorker:
 
     Args:
         warmup: run one tiny selection at start so the first real one is not slower.
+        nice: niceness increment of the child (0: the parent's priority).
     """
 
-    def __init__(self, *, warmup: bool = True) -> None:
+    def __init__(self, *, warmup: bool = True, nice: int = 0) -> None:
+        if type(nice) is not int or not 0 <= nice <= 19:
+            raise ValueError(f"SelectionWorker: nice must be an int in 0..19, got {nice!r}")
         self._ctx = mp.get_context("spawn")
         self._warmup = warmup
+        self._nice = nice
         self._lock = threading.Lock()
         self._proc: Any = None
         self._conn: Any = None
@@ -92,7 +99,7 @@ class SelectionWorker:
 
     def _start(self) -> None:
         parent, child = self._ctx.Pipe()
-        proc = self._ctx.Process(target=_worker_main, args=(child, self._warmup),
+        proc = self._ctx.Process(target=_worker_main, args=(child, self._warmup, self._nice),
                                  name="ctcs-selection", daemon=True)
         proc.start()
         child.close()
@@ -108,6 +115,11 @@ class SelectionWorker:
                 raise SelectionTimeout("selection worker did not start in time")
         kind, _, _ = self._conn.recv()
         self._ready = kind == "ready"
+
+    @property
+    def pid(self) -> int | None:
+        """The child's process id (None once closed)."""
+        return None if self._proc is None else self._proc.pid
 
     def wait_ready(self, timeout_s: float) -> bool:
         """Wait until the child has started (and warmed up); True if it has."""

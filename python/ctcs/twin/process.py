@@ -26,11 +26,13 @@
   ``place_rejected``. :meth:`TwinProcess.place` does the same locally.
 * ``ctcs/twin/truth`` (published, twin only): the ground truth every ``truth_period_steps``
   physics steps (default 10: 50 Hz of simulated time), JSON ``{"schema": "ctcs.twin.truth/1",
-  "t_s": simulated time [s], "q": [nq], "v": [nv], "plate_normal_force_N": {surface: N}}``
-  (q, v in Pinocchio's conventions [m, xyzw, rad; m/s, rad/s, base twist in the base frame];
-  the plate's summed normal contact force per touched surface, from step k's acceleration
-  stage like the touch sensors): what the robot cannot
-  measure, for judging the leg odometry and the support the controller holds.
+  "t_s": simulated time [s], "q": [nq], "v": [nv], "plate_normal_force_N": {surface: N},
+  "go2_watchdog_trips": count, "go2_damping_steps": count}`` (q, v in Pinocchio's
+  conventions [m, xyzw, rad; m/s, rad/s, base twist in the base frame]; the plate's summed
+  normal contact force per touched surface, from step k's acceleration stage like the touch
+  sensors; the Go2 firmware's cumulative watchdog trips and damped physics steps, see 3.
+  below): what the robot cannot measure, for judging the leg odometry, the support the
+  controller holds and whether its command stream kept up.
 * ``start_on_command``: the physics stay frozen at q0 (state and feedback are still
   published, simulated time runs) until the first valid ``LowCmd_`` arrives, so a stack
   whose controller takes seconds to start finds the robot standing.
@@ -41,10 +43,15 @@ One physics step k → k+1 (2 ms) at the boundary t_k = k·dt:
    command is stamped with step k, which makes lockstep runs deterministic);
 2. received CAN frames are handed to the NERO firmware;
 3. Go2 watchdog: a command stamped k_c is applied while k − k_c < lost_command_s / dt
-   (25 steps = 50 ms) in lockstep, and while it is younger than lost_command_s of wall
-   clock in real time (the commands come at the wall clock's pace; a twin catching up after
-   a late stretch simulates faster than that and would trip on commands that are on time);
-   after that, and before the first command, the motors damp
+   (25 steps = 50 ms) in lockstep. In real time it is lost only once it is lost_command_s
+   old on both clocks, the simulated one (steps) and the wall clock of its receipt: the
+   robot's physics never pause, the twin's do when the host starves it, and a command
+   stream judged by one clock alone is misjudged either way — by steps, a twin catching up
+   after a late stretch (simulating faster than real time) trips on commands that come on
+   time; by the wall clock, a twin that was descheduled for 50 ms trips on resuming, before
+   its zenoh callbacks have delivered the commands sent meanwhile, although not a step of
+   its physics went uncommanded (a 2-core host running the whole stack does this a few
+   times a minute). After that, and before the first command, the motors damp
    (kp 0, kd ``damping_kd_Nms_per_rad``). A fresh valid command ends the damping at once
    (no latch: latching is the controller-side link's job);
 4. the firmware laws are evaluated on x_k and written to ``ctrl``; ``mj_step2`` then
@@ -142,6 +149,16 @@ TRUTH_SCHEMA = "ctcs.twin.truth/1"
 
 class LoadPayloadError(ValueError):
     """A ``ctcs/twin/load`` payload is not a valid load document."""
+
+
+def go2_command_lost(age_steps: int, lost_steps: int, wall_age_s: float | None,
+                     lost_command_s: float) -> bool:
+    """The twin's Go2 watchdog rule (step 3 of the module docstring): a command received
+    age_steps physics steps ago is lost once age_steps ≥ lost_steps and, in real time
+    (wall_age_s [s] since its receipt, not None), once wall_age_s ≥ lost_command_s [s] too."""
+    if age_steps < lost_steps:
+        return False
+    return wall_age_s is None or wall_age_s >= lost_command_s
 
 
 def _reject_constant(token: str) -> Any:
@@ -545,16 +562,18 @@ class TwinProcess:
         """True when the next step applies damping (no command, or the last is stale)."""
         if self._cmd is None:
             return True
-        if self._paced:
-            return time.perf_counter() - self._cmd_wall_s >= self.config.go2.lost_command_s
-        return self._k - self._cmd_step >= self._lost_steps
+        wall_age_s = time.perf_counter() - self._cmd_wall_s if self._paced else None
+        return go2_command_lost(self._k - self._cmd_step, self._lost_steps, wall_age_s,
+                                self.config.go2.lost_command_s)
 
     def truth_payload(self) -> bytes:
         """The ``ctcs/twin/truth`` document of the current state (see the module docstring)."""
         q, v = self.pin_state()
         return json.dumps({"schema": TRUTH_SCHEMA, "t_s": self.time_s, "q": q.tolist(),
                            "v": v.tolist(),
-                           "plate_normal_force_N": self._plate_forces}).encode()
+                           "plate_normal_force_N": self._plate_forces,
+                           "go2_watchdog_trips": self._watchdog_trips,
+                           "go2_damping_steps": self._damping_steps}).encode()
 
     def pin_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(q (nq,), v (nv,)) of the twin in Pinocchio's conventions."""
@@ -635,8 +654,11 @@ class TwinProcess:
             if damping:
                 if self._commanded:
                     self._watchdog_trips += 1
-                    log.warning("no valid LowCmd_ for %.0f ms: Go2 motors damping",
-                                1e3 * self._lost_steps * self.dt_s)
+                    wall = time.perf_counter() - self._cmd_wall_s if self._paced else math.nan
+                    log.warning("no valid LowCmd_ for %.0f ms (simulated; %.0f ms of wall clock) "
+                                "at t = %.3f s: Go2 motors damping",
+                                1e3 * (self._k - self._cmd_step) * self.dt_s, 1e3 * wall,
+                                self.time_s)
                 self._damping_steps += 1
             self._commanded = not damping
             # 4. firmware laws on x_k, then x_k -> x_{k+1}
