@@ -61,4 +61,8 @@ controller:
 
 up:
   stop_timeout_s: 10.0             # SIGTERM -> SIGKILL grace per child
-  ready_timeout_s: 120.0           # `ctcs up --wait-ready`: first status within this
+  # --twin: the twin's Go2 firmware watchdog [s] (`ctcs twin --go2-lost-command-s`); null keeps
+  # the firmware model's 50 ms. A host too small for the stack (2 cores: four processes at
+  # 500 Hz) stalls the command stream past 50 ms now and then: each trip damps the legs for the
+  # rest of the gap and a leaning stance sinks (docs/twin.md).
+  twin_go2_lost_command_s: null

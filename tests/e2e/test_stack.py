@@ -7,9 +7,11 @@ The tests of this module share one stack and run in file order: select query →
 estop → state stream cut (twin paused: watchdogs) → clean exit of every process.
 
 Timing: nothing is asserted on durations; every wait has a generous timeout. The
-watchdog limits in the test config are raised from 50 ms to 1 s (a loaded 2-core CI
-machine stalls Python processes for tens of ms); the 50 ms defaults are exercised by
-tests/firmware_bridge.
+watchdog limits in the test config — the bridges', the controller's and the twin's Go2
+firmware's — are raised from 50 ms to 1 s: on a 2-core machine the four 500 Hz processes
+stall the command stream past 50 ms every few seconds (measured: 10 firmware trips in 30 s
+of a held stance, which sank it 10 cm; none with 1 s). The 50 ms defaults are exercised by
+tests/firmware_bridge and tests/twin.
 """
 
 from __future__ import annotations
@@ -32,7 +34,11 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
 TASK_A = "paper/sticking/5/20"
-TASK_B = "paper/sticking/5/50"
+# The changed task: another wrench, a new selection and stance on the wall. Not a 50 N task:
+# the NERO is position-controlled, so the tracker's arm torques never reach the arm, and under
+# a 50 N tool load the plate chatters on the table and the rail (and on the wall at 50 N) —
+# in 1 of ~17 runs the 0.22 m rail stance slid off (docs/protocols.md §7).
+TASK_B = "paper/sticking/13/20"
 
 
 def _free_port(kind: int) -> int:
@@ -144,6 +150,7 @@ class Stack:
             raw["bridge"][name]["stale_after_s"] = 1.0
         raw["bridge"]["go2"]["command_timeout_s"] = 1.0
         raw["controller"]["state_timeout_s"] = 1.0
+        raw["up"]["twin_go2_lost_command_s"] = 1.0
         self.config = tmp / "onboard.yaml"
         self.config.write_text(yaml.safe_dump(raw))
         self.stderr_path = tmp / "up.stderr"
@@ -253,6 +260,9 @@ def test_select_query_from_a_separate_client(stack):
     q = result["candidate"]["q"]
     assert len(q) == 26 and all(isinstance(x, float) for x in q)
     assert result["selection_s"] > 0
+    # `ctcs up` handed the config's twin watchdog to the twin
+    twin_argv = Path(f"/proc/{stack.children()['twin']}/cmdline").read_bytes().split(b"\0")
+    assert twin_argv[twin_argv.index(b"--go2-lost-command-s") + 1] == b"1.0"
     # the controller kept publishing status while it selected
     stack.status.wait_for(lambda st: True, 5.0, "status")
     assert stack.status.count() > before
@@ -304,6 +314,13 @@ def _check_stance_taken(st: dict, surface: str) -> None:
 def _check_holding(stack, ack, hold_s: float) -> None:
     """Over hold_s of simulated time the twin's ground truth stays at the selected stance,
     leaning on the selected support, without sinking; status keeps flowing meanwhile."""
+    try:
+        _check_holding_inner(stack, ack, hold_s)
+    except AssertionError as e:
+        raise AssertionError(f"{e}\n--- the stack's log ---\n{stack.stderr_tail()}") from None
+
+
+def _check_holding_inner(stack, ack, hold_s: float) -> None:
     import numpy as np
 
     surface, seq = ack.result["surface"], ack.result["task_seq"]
@@ -322,9 +339,11 @@ def _check_holding(stack, ack, hold_s: float) -> None:
     base = np.array([d["q"][:3] for d in window])
     err = np.linalg.norm(base - q_c[:3], axis=1)
     # Measured on a loaded 2-core machine: ≤ 5 mm from the candidate, ≤ 2 mm of height drift
-    # over 6 s (bounds 4×); the plate pressed on the wall in every sample (~15 N), on the
-    # 0.22 m rail (box plate on a bar) in ~87 % of them at 6–16 N.
-    assert err.max() < 0.02, (err.max(), base[-1], q_c[:3])
+    # over 6 s (bounds 4×); the plate pressed on the wall in every sample for TASK_A (~15 N),
+    # in ~96 % of them for TASK_B (6–9 N).
+    trips = window[-1]["go2_watchdog_trips"] - window[0]["go2_watchdog_trips"]
+    assert err.max() < 0.02, (err.max(), base[-1], q_c[:3], f"{trips} firmware trips",
+                              s["loop"])
     assert abs(base[-1, 2] - base[0, 2]) < 0.008, base[:, 2]
     touching = [d["plate_normal_force_N"].get(surface, 0.0) > 0.5 for d in window]
     assert np.mean(touching) > 0.6, [d["plate_normal_force_N"] for d in window][-20:]
@@ -340,6 +359,8 @@ def test_task_takes_the_selected_support_and_holds(stack):
 
 
 def test_changed_task_triggers_reselection(stack):
+    from ctcs.task import preset
+
     before = stack.status.latest.status["task_seq"]
     ack = stack.put_task(TASK_B)
     assert ack.ok, ack.document
@@ -347,7 +368,7 @@ def test_changed_task_triggers_reselection(stack):
     assert seq == before + 1 and ack.result["reselection_s"] > 0
     st = _tracking(stack, seq)
     _check_stance_taken(st, ack.result["surface"])
-    assert st["task"]["ee_wrench"][2] == pytest.approx(-50.0)
+    assert st["task"]["ee_wrench"] == pytest.approx(list(preset(TASK_B).ee_wrench))
     assert st["reselection_s"]["count"] == 2
     _check_holding(stack, ack, 2.0)
 

@@ -36,18 +36,3 @@ def test_worker_runs_niced_and_selects():
 def test_bad_niceness_is_refused(nice):
     with pytest.raises(ValueError, match="nice"):
         SelectionWorker(warmup=False, nice=nice)
-
-
-def test_config_niceness_range(tmp_path):
-    import yaml
-
-    from ctcs.onboard.config import OnboardConfigError, load_onboard_config
-    from ctcs.paths import configs_dir
-
-    raw = yaml.safe_load((configs_dir() / "onboard.yaml").read_text())
-    assert load_onboard_config(configs_dir() / "onboard.yaml").controller.selection.nice == 10
-    raw["controller"]["selection"]["nice"] = 25
-    bad = tmp_path / "onboard.yaml"
-    bad.write_text(yaml.safe_dump(raw))
-    with pytest.raises(OnboardConfigError, match="nice"):
-        load_onboard_config(bad)

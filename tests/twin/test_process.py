@@ -464,11 +464,19 @@ def test_cli_lockstep_json_summary(tmp_path):
     assert doc["support_friction"] == "static" and doc["ee_load"] == [10.0, 0, 0, 0, 0, 0]
     assert doc["steps"] == 100 and doc["counters"]["steps"] == 100
     assert doc["counters"]["lowstate_published"] == 100 and doc["real_time_factor"] > 0
+    assert doc["go2_lost_command_s"] == pytest.approx(0.05)
+    code, out = _twin_cli(["twin", "--zenoh-endpoint", f"tcp/127.0.0.1:{_free_port()}",
+                           "--can-interface", "virtual", "--can-channel", channel,
+                           "--go2-lost-command-s", "0.4", "--duration", "0.01", "--lockstep",
+                           "--json"])
+    assert code == 0 and json.loads(out)["go2_lost_command_s"] == pytest.approx(0.4)
     bad_q0 = tmp_path / "q0.json"
     bad_q0.write_text("[1, 2, 3]")
     for argv, match in ((["--q0", "bogus"], "--q0"), (["--q0", str(bad_q0)], "--q0"),
                         (["--duration", "-1"], "--duration"),
                         (["--zenoh-endpoint", "nonsense"], "nonsense"),
+                        (["--go2-lost-command-s", "0"], "lost-command"),
+                        (["--go2-lost-command-s", "nan"], "lost-command"),
                         (["--preset", "paper/nope/0/1"], "preset")):
         with pytest.raises(ValueError, match=match):
             _twin_cli(["twin", "--can-interface", "virtual", "--lockstep", "--duration", "0.01",

@@ -11,6 +11,7 @@ until SIGINT/SIGTERM or ``--duration`` seconds of simulated time, then prints a 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import signal
@@ -62,6 +63,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "or .npy; default: the task's q0, else the nominal stand")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S seconds of simulated time (default: run until a signal)")
+    p.add_argument("--go2-lost-command-s", type=float, default=None, metavar="S",
+                   help="the Go2 firmware's watchdog: a LowCmd_ older than S seconds is no "
+                   "longer applied and the motors damp (default: the firmware model's, 50 ms; a "
+                   "loaded host's scheduling stalls trip it, see docs/twin.md)")
     p.add_argument("--lockstep", action="store_true",
                    help="do not pace to the wall clock (deterministic, as fast as possible)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
@@ -118,6 +123,7 @@ def run_twin_command(args: argparse.Namespace) -> int:
     import zenoh
 
     from ctcs.model import load_robot
+    from ctcs.twin.firmware import Go2FirmwareParams
     from ctcs.twin.process import TwinProcess, TwinProcessConfig
     from firmware_bridge.transports import CanConfig, CanConfigError, ZenohConfig, ZenohConfigError
 
@@ -132,7 +138,14 @@ def run_twin_command(args: argparse.Namespace) -> int:
         ccfg = CanConfig(interface=args.can_interface, channel=args.can_channel, **can_extra)
     except (ZenohConfigError, CanConfigError) as e:
         raise TwinCliError(str(e)) from None
-    cfg = TwinProcessConfig(zenoh=zcfg, can=ccfg, start_on_command=args.start_on_command)
+    go2 = Go2FirmwareParams()
+    if args.go2_lost_command_s is not None:
+        try:
+            go2 = dataclasses.replace(go2, lost_command_s=args.go2_lost_command_s)
+        except ValueError as e:
+            raise TwinCliError(f"--go2-lost-command-s: {e}") from None
+    cfg = TwinProcessConfig(zenoh=zcfg, can=ccfg, start_on_command=args.start_on_command,
+                            go2=go2)
     try:
         proc = TwinProcess(cfg, robot=robot, task=task, q0=q0)
     except zenoh.ZError as e:
@@ -169,6 +182,7 @@ def run_twin_command(args: argparse.Namespace) -> int:
         "task": None if task is None else (task.name or task.mode),
         "support_friction": proc.twin.support_friction,
         "ee_load": load,
+        "go2_lost_command_s": cfg.go2.lost_command_s,
         "zenoh_endpoint": args.zenoh_endpoint,
         "can": {"interface": ccfg.interface, "channel": ccfg.channel},
         **report.as_dict(),

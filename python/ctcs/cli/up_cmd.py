@@ -106,8 +106,10 @@ def run_up_command(args: argparse.Namespace) -> int:
     conf = ["--config", args.config] if args.config else []
     children: list[_Child] = []
     if args.twin:
-        children.append(_Child("twin", _ctcs("twin", "--zenoh-endpoint", endpoint,
-                                             "--start-on-command", *can_args)))
+        lost = cfg.up.twin_go2_lost_command_s
+        children.append(_Child("twin", _ctcs(
+            "twin", "--zenoh-endpoint", endpoint, "--start-on-command", *can_args,
+            *([] if lost is None else ["--go2-lost-command-s", repr(lost)]))))
     children.append(_Child("bridge-go2", _ctcs("bridge", "go2", *common, *conf)))
     children.append(_Child("bridge-nero", _ctcs("bridge", "nero", *common, *can_args, *conf)))
     children.append(_Child("controller", _ctcs("controller", *common, *conf,

@@ -94,10 +94,11 @@ class ControllerSettings:
 
 @dataclass(frozen=True)
 class UpSettings:
-    """``ctcs up``: SIGTERM → SIGKILL grace per child [s], readiness wait [s]."""
+    """``ctcs up``: SIGTERM → SIGKILL grace per child [s] and, with ``--twin``, the twin's
+    Go2 firmware watchdog [s] (None: the firmware model's own)."""
 
     stop_timeout_s: float
-    ready_timeout_s: float
+    twin_go2_lost_command_s: float | None
 
 
 @dataclass(frozen=True)
@@ -192,7 +193,7 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
         "selection", "apply_timeout_s", "remote_queue_size"})
     s = _section(c["selection"], "controller.selection",
                  {"method", "candidates_per_surface", "seed", "timeout_s", "nice"})
-    u = _section(top["up"], "up", {"stop_timeout_s", "ready_timeout_s"})
+    u = _section(top["up"], "up", {"stop_timeout_s", "twin_go2_lost_command_s"})
     sel = SelectionSettings(method=str(s["method"]),
                             candidates_per_surface=_int(s, "candidates_per_surface",
                                                         "controller.selection", 1),
@@ -213,7 +214,9 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
         robot_id=str(top["robot_id"]), zenoh_endpoint=str(z["endpoint"]),
         peer_listen_endpoint=str(z["peer_listen_endpoint"]), can=dict(can),
         go2_bridge=dict(g), nero_bridge=dict(n), controller=ctl,
-        up=UpSettings(_pos(u, "stop_timeout_s", "up"), _pos(u, "ready_timeout_s", "up")),
+        up=UpSettings(_pos(u, "stop_timeout_s", "up"),
+                      None if u["twin_go2_lost_command_s"] is None
+                      else _pos(u, "twin_go2_lost_command_s", "up")),
         source_path=p)
     try:  # the firmware_bridge dataclasses validate the rest
         cfg.go2_bridge_config()

@@ -135,8 +135,18 @@ class LegOdometry:
             self._anchor_q = None
         R = _rz(self._yaw_offset) @ R_meas
         q[3:7] = matrix_to_quat_xyzw(R)
-        # foot positions relative to the base origin (base at 0)
-        rel = self._feet(q)
+        # One kinematics pass with the base at the origin and no base translation rate gives
+        # both the feet relative to the base origin (world-aligned) and their velocities
+        # (LOCAL_WORLD_ALIGNED linear velocities do not depend on the base position).
+        omega_base = self._R_base_imu @ np.asarray(imu.gyroscope, dtype=float)
+        v[3:6] = omega_base
+        m, d = self.model, self.data
+        pin.forwardKinematics(m, d, q, v)
+        rel = np.empty((4, 3))
+        vel = np.empty((4, 3))
+        for i, f in enumerate(self._foot_ids):
+            rel[i] = pin.updateFramePlacement(m, d, f).translation
+            vel[i] = pin.getFrameVelocity(m, d, f, pin.LOCAL_WORLD_ALIGNED).linear
         assert self._feet_world is not None
         landed = stance & ~self._stance
         if np.any(stance):
@@ -147,14 +157,7 @@ class LegOdometry:
             self._feet_world[landed] = self._p + rel[landed]
         self._stance = stance
         q[:3] = self._p
-        # velocity: angular from the gyro, linear from the stance feet
-        omega_base = self._R_base_imu @ np.asarray(imu.gyroscope, dtype=float)
-        v[3:6] = omega_base
+        # linear velocity such that the stance feet do not move
         if np.any(stance):
-            pin.forwardKinematics(self.model, self.data, q, v)
-            vel = np.array([
-                pin.getFrameVelocity(self.model, self.data, f, pin.LOCAL_WORLD_ALIGNED).linear
-                for f in self._foot_ids])
-            v_world = -np.mean(vel[stance], axis=0)
-            v[0:3] = R.T @ v_world
+            v[0:3] = R.T @ -np.mean(vel[stance], axis=0)
         return q, v
