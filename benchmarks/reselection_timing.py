@@ -46,6 +46,8 @@ def main() -> int:
     ap.add_argument("--endpoint", default=None, help="use a running stack at this endpoint")
     ap.add_argument("--robot", default=None, help="robot id of the running stack")
     ap.add_argument("--config", default=None, help="onboard config for `ctcs up`")
+    ap.add_argument("--watchdog-s", type=float, default=None,
+                    help="`ctcs up --watchdog-s`: every staleness limit set to this [s]")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -64,7 +66,8 @@ def main() -> int:
         proc = subprocess.Popen(
             [sys.executable, "-m", "ctcs.cli.main", "up", "--robot", robot, "--twin",
              "--zenoh-endpoint", endpoint, "--can-port", str(_free_port(socket.SOCK_DGRAM)),
-             *(["--config", args.config] if args.config else []), "--json"],
+             *(["--config", args.config] if args.config else []),
+             *(["--watchdog-s", repr(args.watchdog_s)] if args.watchdog_s else []), "--json"],
             stdout=subprocess.PIPE, stderr=log)
         time.sleep(1.0)
     else:

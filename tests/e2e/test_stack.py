@@ -29,10 +29,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import yaml
 
 
-ROOT = Path(__file__).resolve().parents[2]
 TASK_A = "paper/sticking/5/20"
 # The changed task: another wrench, a new selection and stance on the wall. Not a 50 N task:
 # the NERO is position-controlled, so the tracker's arm torques never reach the arm, and under
@@ -145,21 +143,13 @@ class Stack:
         self.port = _free_port(socket.SOCK_STREAM)
         self.can_port = _free_port(socket.SOCK_DGRAM)
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
-        raw = yaml.safe_load((ROOT / "configs" / "onboard.yaml").read_text())
-        for name in ("go2", "nero"):
-            raw["bridge"][name]["stale_after_s"] = 1.0
-        raw["bridge"]["go2"]["command_timeout_s"] = 1.0
-        raw["controller"]["state_timeout_s"] = 1.0
-        raw["up"]["twin_go2_lost_command_s"] = 1.0
-        self.config = tmp / "onboard.yaml"
-        self.config.write_text(yaml.safe_dump(raw))
         self.stderr_path = tmp / "up.stderr"
         self._stderr = open(self.stderr_path, "wb")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "ctcs.cli.main", "up", "--robot", self.robot, "--twin",
              "--zenoh-endpoint", self.endpoint, "--can-port", str(self.can_port),
-             "--config", str(self.config), "--json"],
+             "--watchdog-s", "1.0", "--json"],
             stdout=subprocess.PIPE, stderr=self._stderr, env=env)
         time.sleep(1.0)  # the twin binds the endpoint first
         self.session = None
@@ -260,7 +250,7 @@ def test_select_query_from_a_separate_client(stack):
     q = result["candidate"]["q"]
     assert len(q) == 26 and all(isinstance(x, float) for x in q)
     assert result["selection_s"] > 0
-    # `ctcs up` handed the config's twin watchdog to the twin
+    # `ctcs up --watchdog-s` handed its limit to the twin
     twin_argv = Path(f"/proc/{stack.children()['twin']}/cmdline").read_bytes().split(b"\0")
     assert twin_argv[twin_argv.index(b"--go2-lost-command-s") + 1] == b"1.0"
     # the controller kept publishing status while it selected

@@ -58,3 +58,23 @@ def test_missing_key_is_named(tmp_path):
     f.write_text(yaml.safe_dump(raw))
     with pytest.raises(OnboardConfigError, match="nice"):
         load_onboard_config(f)
+
+
+def test_with_watchdogs_sets_every_limit(tmp_path):
+    from ctcs.onboard.config import WATCHDOG_KEYS, with_watchdogs
+
+    out = with_watchdogs(None, 0.7, tmp_path / "relaxed.yaml")
+    raw = yaml.safe_load(out.read_text())
+    for keys in WATCHDOG_KEYS:
+        node = raw
+        for k in keys:
+            node = node[k]
+        assert node == pytest.approx(0.7), keys
+    cfg = load_onboard_config(out)
+    assert cfg.up.twin_go2_lost_command_s == pytest.approx(0.7)
+    assert cfg.controller.state_timeout_s == pytest.approx(0.7)
+    # everything else as shipped
+    assert cfg.controller.selection == load_onboard_config().controller.selection
+    for bad in (0.0, -1.0, float("nan"), "1"):
+        with pytest.raises(OnboardConfigError, match="watchdog"):
+            with_watchdogs(None, bad, tmp_path / "bad.yaml")

@@ -22,8 +22,10 @@ import logging
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
+from pathlib import Path
 from dataclasses import dataclass
 from typing import Any
 
@@ -57,6 +59,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--can-port", type=int, default=None, metavar="PORT",
                    help="UDP port of the udp_multicast bus (pick a free one per stack)")
     p.add_argument("--config", default=None, metavar="FILE", help="onboard config file")
+    p.add_argument("--watchdog-s", type=float, default=None, metavar="S",
+                   help="set every staleness limit (bridges, controller, the twin's firmware) "
+                   "to S seconds instead of the config's 50 ms: for the twin stack on a host "
+                   "too small to keep 50 ms (2 cores stall the 500 Hz streams now and then)")
     p.add_argument("--json", action="store_true", help="print one JSON document on exit")
     p.set_defaults(func=run_up_command)
     return p
@@ -85,6 +91,21 @@ def _ctcs(*args: str) -> list[str]:
 
 def run_up_command(args: argparse.Namespace) -> int:
     """Handler of ``ctcs up``: 0 when every child stopped cleanly after a signal."""
+    if args.watchdog_s is None:
+        return _run_up(args)
+    from ctcs.onboard.config import OnboardConfigError, with_watchdogs
+
+    with tempfile.TemporaryDirectory(prefix="ctcs-up-") as tmp:
+        try:
+            args.config = str(with_watchdogs(args.config, args.watchdog_s,
+                                             Path(tmp) / "onboard.yaml"))
+        except OnboardConfigError as e:
+            raise UpCliError(f"--watchdog-s: {e}") from None
+        log.info("ctcs up: every watchdog limit set to %g s (--watchdog-s)", args.watchdog_s)
+        return _run_up(args)
+
+
+def _run_up(args: argparse.Namespace) -> int:
     from ctcs.onboard.config import load_onboard_config
     from firmware_bridge.remote.messages import check_robot_id
     from firmware_bridge.transports import ZenohConfig

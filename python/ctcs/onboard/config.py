@@ -18,7 +18,9 @@ __all__ = [
     "OnboardConfigError",
     "SelectionSettings",
     "UpSettings",
+    "WATCHDOG_KEYS",
     "load_onboard_config",
+    "with_watchdogs",
 ]
 
 SCHEMA = "ctcs.onboard/1"
@@ -161,6 +163,40 @@ class OnboardConfig:
             return ZenohConfig(listen_endpoints=(endpoint,))
         return ZenohConfig(listen_endpoints=(self.peer_listen_endpoint,),
                            connect_endpoints=(endpoint,))
+
+
+#: The stack's staleness limits (SPEC §8: 50 ms on the robot), as paths into onboard.yaml; the
+#: last one is the twin's firmware watchdog (`ctcs up --twin` only).
+WATCHDOG_KEYS = (("bridge", "go2", "stale_after_s"), ("bridge", "go2", "command_timeout_s"),
+                 ("bridge", "nero", "stale_after_s"), ("controller", "state_timeout_s"),
+                 ("up", "twin_go2_lost_command_s"))
+
+
+def with_watchdogs(path: str | Path | None, limit_s: float, out: str | Path) -> Path:
+    """Write to ``out`` the onboard config ``path`` (default: the shipped one) with every
+    limit of :data:`WATCHDOG_KEYS` set to limit_s [s] (``ctcs up --watchdog-s``: a host too
+    small for 50 ms, e.g. the twin stack on 2 cores), validated; returns ``out``.
+
+    Raises:
+        OnboardConfigError: limit_s not a finite number > 0, or the result does not load.
+    """
+    if isinstance(limit_s, bool) or not isinstance(limit_s, (int, float)) or not (
+            math.isfinite(limit_s) and limit_s > 0):
+        raise OnboardConfigError(f"watchdog limit: expected a finite number > 0 s, got {limit_s!r}")
+    p = Path(path) if path is not None else configs_dir() / "onboard.yaml"
+    try:
+        raw = yaml.safe_load(p.read_text())
+        for keys in WATCHDOG_KEYS:
+            node = raw
+            for k in keys[:-1]:
+                node = node[k]
+            node[keys[-1]] = float(limit_s)
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as e:
+        raise OnboardConfigError(f"{p}: cannot set the watchdog limits ({e!r})") from None
+    out = Path(out)
+    out.write_text(yaml.safe_dump(raw, sort_keys=False))
+    load_onboard_config(out)
+    return out
 
 
 def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
