@@ -48,6 +48,10 @@ controller:
   # distance the leg odometry sees it at, its normal force is force-controlled) | scene (the
   # plate is driven onto the scene's plane: only with a drift-free base position, e.g. mocap).
   support_plane: observed
+  # The arm state the controller plans and tracks from: commanded (the NERO is a stiff position
+  # servo that holds what it was sent; replanning from its measured, load-deflected joints made
+  # every 10 Hz plan restart the arm from where it sagged, up to 0.15 rad off) | measured.
+  arm_state: commanded
   selection:
     method: ctcs
     candidates_per_surface: 40     # modest, so a reselection takes seconds (configs/ctcs.yaml: 5000)

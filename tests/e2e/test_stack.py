@@ -32,10 +32,10 @@ import pytest
 
 
 TASK_A = "paper/sticking/5/20"
-# The changed task: another wrench, a new selection and stance on the wall. Not a 50 N task:
-# the NERO is position-controlled, so the tracker's arm torques never reach the arm, and under
-# a 50 N tool load the plate chatters on the table and the rail (and on the wall at 50 N) —
-# in 1 of ~17 runs the 0.22 m rail stance slid off (docs/protocols.md §7).
+# The changed task: another wrench, a new selection and stance on the wall. A 50 N task would
+# go to the 0.22 m rail: held since the controller plans from the commanded arm (plate on the
+# rail in every sample over 4 s, two runs), but before that 1 of ~17 runs slid off the rail;
+# the wall is the stance that holds on a loaded CI machine (docs/protocols.md §7).
 TASK_B = "paper/sticking/13/20"
 
 

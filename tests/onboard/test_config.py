@@ -17,6 +17,7 @@ def test_shipped_config_loads():
     cfg = load_onboard_config()
     assert cfg.controller.selection.nice == 10
     assert cfg.controller.support_plane == "observed"
+    assert cfg.controller.arm_state == "commanded"
     assert cfg.up.twin_go2_lost_command_s is None       # the twin firmware's own 50 ms
     assert cfg.go2_bridge["stale_after_s"] == pytest.approx(0.05)
 
@@ -35,6 +36,7 @@ def test_twin_watchdog_override(tmp_path):
     (("up", "twin_go2_lost_command_s"), -0.1, "twin_go2_lost_command_s"),
     (("up", "twin_go2_lost_command_s"), "soon", "twin_go2_lost_command_s"),
     (("controller", "support_plane"), "ceiling", "support_plane"),
+    (("controller", "arm_state"), "guessed", "arm_state"),
     (("controller", "status_period_s"), 0.5, "10 Hz"),
     (("schema",), "ctcs.onboard/9", "schema"),
     (("up", "bogus_key"), 1.0, "bogus_key"),

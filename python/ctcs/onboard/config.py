@@ -89,6 +89,7 @@ class ControllerSettings:
     place_tolerance_rad: float
     stance_force_min_N: float
     support_plane: str
+    arm_state: str
     apply_timeout_s: float
     remote_queue_size: int
     selection: SelectionSettings
@@ -199,6 +200,12 @@ def with_watchdogs(path: str | Path | None, limit_s: float, out: str | Path) -> 
     return out
 
 
+#: What the controller takes as the arm's state (``controller.arm_state``): the NERO is
+#: position-controlled, so "commanded" (the arm joints and rates last sent, the measured
+#: ones until the first command of a controller) or "measured" (its joint feedback).
+ARM_STATES = ("commanded", "measured")
+
+
 def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
     """Load and validate configs/onboard.yaml (or ``path``).
 
@@ -226,6 +233,7 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
     c = _section(top["controller"], "controller", {
         "status_period_s", "state_timeout_s", "arm_command_period_s", "startup_timeout_s",
         "place_timeout_s", "place_tolerance_rad", "stance_force_min_N", "support_plane",
+        "arm_state",
         "selection", "apply_timeout_s", "remote_queue_size"})
     s = _section(c["selection"], "controller.selection",
                  {"method", "candidates_per_surface", "seed", "timeout_s", "nice"})
@@ -243,6 +251,7 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
             "status_period_s", "state_timeout_s", "arm_command_period_s", "startup_timeout_s",
             "place_timeout_s", "place_tolerance_rad", "stance_force_min_N", "apply_timeout_s")},
         support_plane=_choice(c, "support_plane", "controller", SUPPORT_PLANES),
+        arm_state=_choice(c, "arm_state", "controller", ARM_STATES),
         remote_queue_size=_int(c, "remote_queue_size", "controller", 1), selection=sel)
     if ctl.status_period_s > 0.1:
         raise OnboardConfigError("controller.status_period_s: status must be published at >= 10 Hz")

@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from ctcs.model.joint_order import NERO_JOINTS
 from ctcs.onboard.config import OnboardConfig
 from ctcs.onboard.estimator import LegOdometry
 from ctcs.onboard.selection_worker import SelectionFailed, SelectionTimeout, SelectionWorker
@@ -53,7 +54,7 @@ from firmware_bridge.remote import RemoteServer
 from firmware_bridge.remote.messages import RemoteError
 from firmware_bridge.transports.zenoh_transport import BytesPublisher, BytesSubscriber, open_session
 
-__all__ = ["OnboardProcess", "TWIN_LOAD_KEY", "TWIN_PLACE_KEY"]
+__all__ = ["OnboardProcess", "TWIN_LOAD_KEY", "TWIN_PLACE_KEY", "with_commanded_arm"]
 
 log = logging.getLogger(__name__)
 
@@ -174,6 +175,9 @@ class OnboardProcess:
         self._placing: tuple[_Switch, np.ndarray, float] | None = None
         self._t0_tick_ms: int | None = None
         self._last_arm_s = -math.inf
+        self._arm_q_idx = np.array([self.robot.q_index(n) for n in NERO_JOINTS])
+        self._arm_v_idx = np.array([self.robot.v_index(n) for n in NERO_JOINTS])
+        self._arm_cmd: tuple[np.ndarray, np.ndarray] | None = None  # last (q, q̇) sent, J1..J7
         self._loop = {"ticks": 0, "late_ticks": 0, "max_tick_s": 0.0,
                       "max_command_gap_s": 0.0, "command_gaps_over_timeout": 0}
         self._last_lowcmd_s: float | None = None
@@ -505,6 +509,7 @@ class OnboardProcess:
         """Swap in the switch's controller; with the twin, place it at the new stance."""
         sw.retired = self._controller
         self._controller, self._reference = sw.controller, sw.reference
+        self._arm_cmd = None   # the new controller starts from the measured arm
         sw.controller = None
         q_c = np.asarray(sw.result["candidate"]["q"], dtype=float)
         if self.twin:
@@ -541,6 +546,12 @@ class OnboardProcess:
         if go2 is None or self._t0_tick_ms is None:
             return 0.0
         return (int(go2.msg.tick) - self._t0_tick_ms) / 1000.0
+
+    def _controller_state(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The state handed to the controller (``controller.arm_state``)."""
+        if self.settings.arm_state != "commanded":
+            return q, v
+        return with_commanded_arm(q, v, self._arm_cmd, self._arm_q_idx, self._arm_v_idx)
 
     def _tick(self, now: float, tick_index: int) -> None:
         with self._lock:
@@ -583,6 +594,7 @@ class OnboardProcess:
                 self._nero_pub.put(encode_relay("rearm"))
                 self._nero_pub.put(encode_relay("enable"))
                 self.estimator.anchor(self._q_est if self._q_est is not None else self.q_start)
+                self._arm_cmd = None   # the arm was stopped: start from where it is
                 tripped = []   # computed before this rearm
                 fresh = state_fresh
                 with self._lock:
@@ -634,8 +646,10 @@ class OnboardProcess:
                 return
         q, v = self.estimator.update(go2.msg, nero.q_rad, nero.dq_rad_s)
         t_s = (int(go2.msg.tick) - (self._t0_tick_ms or 0)) / 1000.0
-        cmd = self._controller.step(t_s, q, v)
+        cmd = self._controller.step(t_s, *self._controller_state(q, v))
         self._send_command(cmd, now)
+        self._arm_cmd = (np.asarray(cmd.q_des)[self._arm_idx].copy(),
+                         np.asarray(cmd.qd_des)[self._arm_idx].copy())
         with self._lock:
             self._q_est = q
         if tick_index % max(1, int(round(self.settings.status_period_s / self.control_period_s))) == 0:
@@ -724,6 +738,25 @@ class OnboardProcess:
         except Exception:
             log.exception("closing the zenoh session failed")
         self.selector.close()
+
+
+def with_commanded_arm(q: np.ndarray, v: np.ndarray,
+                       arm_cmd: tuple[np.ndarray, np.ndarray] | None, q_idx: np.ndarray,
+                       v_idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(q, v) with the arm joints q[q_idx] and rates v[v_idx] replaced by the last command
+    ``arm_cmd`` = (q_des (7,) [rad], q̇_des (7,) [rad/s]); unchanged when None. The inputs
+    are not modified.
+
+    Why: the NERO is a stiff position servo. The whole-body controller's arm torques never
+    reach it, so under a tool load the arm sits deflected from its targets (0.1–0.15 rad at a
+    50 N load until the servo's integral catches up); a controller that replans from the
+    measured arm restarts every plan from the sagged posture, and the arm targets jump at
+    10 Hz. Planning from what the arm was told to hold keeps the targets continuous."""
+    if arm_cmd is None:
+        return q, v
+    qc, vc = q.copy(), v.copy()
+    qc[q_idx], vc[v_idx] = arm_cmd
+    return qc, vc
 
 
 def _counters_dict(counters: Any) -> dict[str, Any]:
