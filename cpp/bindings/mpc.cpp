@@ -148,7 +148,10 @@ void bind_mpc(py::module_& m) {
       .def_property_readonly("fresh", &Plan::fresh, "True if this call produced the arrays");
 
   py::class_<Mpc>(mm, "Mpc", "Receding-horizon whole-body MPC (centroidal dynamics + full kinematics, Ipopt)")
-      .def(py::init<const std::string&, const MpcSettings&>(), py::arg("urdf_path"), py::arg("settings"))
+      // URDF parsing and the NLP set-up take ~15 ms: without the GIL, so that building a new
+      // controller on a handler thread does not stall a 500 Hz loop in the same process
+      .def(py::init<const std::string&, const MpcSettings&>(), py::arg("urdf_path"), py::arg("settings"),
+           py::call_guard<py::gil_scoped_release>())
       .def("set_observation", &Mpc::set_observation, py::arg("t_s"), py::arg("q"), py::arg("v"),
            "t_s [s]; q (nq,) unit quaternion x y z w; v (nv,)")
       .def("set_reference", &Mpc::set_reference, py::arg("reference"))
@@ -239,7 +242,8 @@ void bind_mpc(py::module_& m) {
       .def_readonly("qp_status", &TrackingQpReport::qp_status);
 
   py::class_<Tracker>(mm, "Tracker", "500 Hz tracking layer: plan interpolation, swing trajectories, whole-body QP")
-      .def(py::init<const std::string&, const TrackerSettings&>(), py::arg("urdf_path"), py::arg("settings"))
+      .def(py::init<const std::string&, const TrackerSettings&>(), py::arg("urdf_path"), py::arg("settings"),
+           py::call_guard<py::gil_scoped_release>())
       .def("set_reference", &Tracker::set_reference, py::arg("reference"))
       .def("set_plan", &Tracker::set_plan, py::arg("plan"))
       .def("update", &Tracker::update, py::arg("t_s"), py::arg("q"), py::arg("v"),
