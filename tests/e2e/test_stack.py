@@ -32,10 +32,11 @@ import pytest
 
 
 TASK_A = "paper/sticking/5/20"
-# The changed task: another wrench, a new selection and stance on the wall. A 50 N task would
-# go to the 0.22 m rail: held since the controller plans from the commanded arm (plate on the
-# rail in every sample over 4 s, two runs), but before that 1 of ~17 runs slid off the rail;
-# the wall is the stance that holds on a loaded CI machine (docs/protocols.md §7).
+# The changed task: another wrench, a new selection and stance on the wall. The 50 N task that
+# goes to the 0.22 m rail passes this module too (8 of 8 runs since the controller plans from the
+# commanded arm and the twin's arm servo starts a placement holding its load; 1 of ~17 slid off
+# the rail before), but the wall is the stance with the widest margin on a loaded CI machine
+# (docs/protocols.md §7).
 TASK_B = "paper/sticking/13/20"
 
 

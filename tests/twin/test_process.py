@@ -500,6 +500,44 @@ def test_arm_servo_holds_its_target_under_a_tool_load(rig):
     assert np.all(np.abs(p.nero.integral_Nm) <= cap + 1e-12)
 
 
+def test_placement_under_a_load_holds_the_placed_arm(rig):
+    """A placement with a new 40 N tool load (load and place in the same step): the arm's
+    integral term starts at the static torque −(J_eᵀ w)_arm, so the arm stays at the placed
+    joints (the same load stepped onto a servo without it deflects the arm several times
+    more in the first 50 ms, see the test above)."""
+    import pinocchio as pin
+
+    from ctcs.model.conventions import qpos_mj_to_pin
+
+    p, robot = rig.proc, rig.robot
+    q_arm = robot.nominal_stand[7:][robot.joint_order.arm_indices]
+    rig.arm_hold(q_arm)
+    rig.hold(0.1)
+    q = robot.nominal_stand.copy()
+    q[7:][robot.joint_order.arm_indices] += 0.1      # another arm posture
+    load = np.array([0.0, 20.0, -35.0, 0.0, 0.0, 0.0])
+    p.set_ee_load(load)
+    p.place(q)
+    p.step(1)
+    J = pin.computeFrameJacobian(robot.model, robot.model.createData(),
+                                 qpos_mj_to_pin(p.data.qpos), robot.ee_frame_id,
+                                 pin.LOCAL_WORLD_ALIGNED)
+    v_idx = [robot.v_index(f"nero_joint{i}") for i in range(1, 8)]
+    cap = p.config.nero.integral_limit_fraction * p.nero.torque_limit_Nm
+    np.testing.assert_allclose(p.nero.integral_Nm, np.clip(-(J.T @ load)[v_idx], -cap, cap),
+                               atol=0.05)   # one servo step of ki·e·dt on top
+    placed = p.data.qpos[p.nero.qpos_adr].copy()
+    early = 0.0
+    for _ in range(20):                               # the first 0.2 s, every 10 ms
+        rig.hold(0.01)
+        early = max(early, float(np.max(np.abs(p.data.qpos[p.nero.qpos_adr] - placed))))
+    rig.hold(0.7)
+    late = float(np.max(np.abs(p.data.qpos[p.nero.qpos_adr] - placed)))
+    # measured: 14 mrad peak (the body settling on its legs), 8 mrad at 0.9 s; with the integral
+    # restarted from zero instead the peak is 83 mrad at 0.1 s
+    assert early < 0.03 and late < 0.015, (early, late)
+
+
 def test_placement_backs_out_and_holds_and_truth_is_published(rig, scene):
     """A placement with the plate reaching 1 cm into the wall is moved out along the wall's
     normal, and the legs hold the placed joints (the command in force is re-targeted); the

@@ -306,6 +306,23 @@ class NeroFirmware:
         """The ``mjData`` whose joints this firmware measures and drives."""
         self._data = data
 
+    def hold_placed(self, data: mujoco.MjData, ee_wrench_world: np.ndarray) -> None:
+        """After the twin moved the arm outside the firmware's control (a placement): the
+        slewed reference restarts at the measured joints, and the integral term takes the
+        static torque that holds them under the end-effector load ee_wrench_world (6,)
+        [N, N·m, world axes, applied TO the end effector]: −(J_eᵀ w)_arm, clipped to the
+        anti-windup cap — as if the servo had been holding this posture with the load, which
+        is what the placement stands in for. Without it the integral restarts from zero and
+        a 50 N load first sags the arm by ~0.1 rad. The CAN targets are the emulator's
+        (:meth:`NeroEmulator.hold_position`)."""
+        q = qpos_mj_to_pin(data.qpos)
+        m, d = self.robot.model, self._pin_data
+        J = pin.computeFrameJacobian(m, d, q, self.robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        tau_load = J.T @ np.asarray(ee_wrench_world, dtype=float)
+        cap = self._integral_cap_Nm
+        self.integral_Nm = np.clip(-tau_load[self._v_idx], -cap, cap)
+        self.q_ref = data.qpos[self.qpos_adr].copy()
+
     def _measure(self) -> JointMeasurement:
         if self._data is None:
             raise RuntimeError("NeroFirmware: bind(data) before use")

@@ -615,7 +615,7 @@ class TwinProcess:
         d = self.data
         self.twin.set_pin_state(d, q)
         backoff = self.twin.back_off_plate(d)
-        self.nero.q_ref = None  # the arm's slewed reference restarts where it now is
+        self.nero.hold_placed(d, self._ee_load)   # holds the placed arm under the load
         self.nero.emulator.hold_position()
         if self._cmd is not None:
             self._cmd = self._cmd.holding(self.go2.joint_state(d)[0])
@@ -642,11 +642,11 @@ class TwinProcess:
                 place, self._pending_place = self._pending_place, None
             if cmd is not None:
                 self._cmd, self._cmd_step, self._cmd_wall_s = cmd, self._k, cmd_wall_s
-            if place is not None:
-                self._place_now(place)
-            if load is not None:
+            if load is not None:   # before a placement of the same step: it holds this load
                 self.twin.set_ee_wrench(d, load)
                 self._ee_load = load
+            if place is not None:
+                self._place_now(place)
             # 2. NERO commands
             port.pump(self.nero.emulator.on_frame)
             # 3. Go2 watchdog
