@@ -23,7 +23,7 @@ from ctcs.model.description import (
     composite_urdf_path,
     load_description,
 )
-from ctcs.model.joint_order import JointOrder
+from ctcs.model.joint_order import NERO_JOINTS, JointOrder
 
 NQ = 26  #: configuration size: base position (3) + quaternion xyzw (4) + 19 joints
 NV = 25  #: velocity size: base twist (6) + 19 joints
@@ -113,6 +113,16 @@ class RobotModel:
         foot_z = [self.frame_position(q, f)[2] for f in self.foot_frame_ids]
         q[2] = -min(foot_z) + self.description.foot_radius_m
         return q
+
+    @functools.cached_property
+    def arm_q_indices(self) -> np.ndarray:
+        """Indices into q of the NERO joints J1..J7 (7,)."""
+        return np.array([self.q_index(n) for n in NERO_JOINTS], dtype=int)
+
+    @functools.cached_property
+    def arm_v_indices(self) -> np.ndarray:
+        """Indices into v of the NERO joints J1..J7 (7,)."""
+        return np.array([self.v_index(n) for n in NERO_JOINTS], dtype=int)
 
     def q_index(self, joint: str) -> int:
         """Index into q of a 1-DoF joint."""

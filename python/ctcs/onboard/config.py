@@ -10,6 +10,7 @@ from typing import Any
 import yaml
 
 from ctcs.control.reference import SUPPORT_PLANES
+from ctcs.onboard.selection_worker import MAX_NICE
 from ctcs.paths import configs_dir
 
 __all__ = [
@@ -244,8 +245,9 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
                             seed=_int(s, "seed", "controller.selection", 0),
                             timeout_s=_pos(s, "timeout_s", "controller.selection"),
                             nice=_int(s, "nice", "controller.selection", 0))
-    if sel.nice > 19:
-        raise OnboardConfigError(f"controller.selection.nice: expected 0..19, got {sel.nice}")
+    if sel.nice > MAX_NICE:
+        raise OnboardConfigError(f"controller.selection.nice: expected 0..{MAX_NICE}, "
+                                 f"got {sel.nice}")
     ctl = ControllerSettings(
         **{k: _pos(c, k, "controller") for k in (
             "status_period_s", "state_timeout_s", "arm_command_period_s", "startup_timeout_s",

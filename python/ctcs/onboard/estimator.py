@@ -27,7 +27,6 @@ import numpy as np
 import pinocchio as pin
 
 from ctcs.model import GO2_WIRE_ORDER, RobotModel
-from ctcs.model.joint_order import NERO_JOINTS
 from ctcs.model.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix
 from firmware_bridge.codecs.unitree_go import LowState_
 
@@ -61,8 +60,8 @@ class LegOdometry:
         order = robot.joint_order
         self._leg_q_idx = np.array([robot.q_index(n) for n in order.leg_tree])
         self._leg_v_idx = np.array([robot.v_index(n) for n in order.leg_tree])
-        self._arm_q_idx = np.array([robot.q_index(n) for n in NERO_JOINTS])
-        self._arm_v_idx = np.array([robot.v_index(n) for n in NERO_JOINTS])
+        self._arm_q_idx = robot.arm_q_indices
+        self._arm_v_idx = robot.arm_v_indices
         self._tree_from_wire = order.tree_from_wire  # tree leg i sits in wire slot [i]
         names = [self.model.frames[f].name for f in robot.foot_frame_ids]
         # foot frame k (model order) <- wire foot_force slot

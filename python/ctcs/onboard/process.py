@@ -42,7 +42,6 @@ from typing import Any
 
 import numpy as np
 
-from ctcs.model.joint_order import NERO_JOINTS
 from ctcs.onboard.config import OnboardConfig
 from ctcs.onboard.estimator import LegOdometry
 from ctcs.onboard.selection_worker import SelectionFailed, SelectionTimeout, SelectionWorker
@@ -175,8 +174,6 @@ class OnboardProcess:
         self._placing: tuple[_Switch, np.ndarray, float] | None = None
         self._t0_tick_ms: int | None = None
         self._last_arm_s = -math.inf
-        self._arm_q_idx = np.array([self.robot.q_index(n) for n in NERO_JOINTS])
-        self._arm_v_idx = np.array([self.robot.v_index(n) for n in NERO_JOINTS])
         self._arm_cmd: tuple[np.ndarray, np.ndarray] | None = None  # last (q, q̇) sent, J1..J7
         self._loop = {"ticks": 0, "late_ticks": 0, "max_tick_s": 0.0,
                       "max_command_gap_s": 0.0, "command_gaps_over_timeout": 0}
@@ -545,13 +542,18 @@ class OnboardProcess:
             go2 = self._go2
         if go2 is None or self._t0_tick_ms is None:
             return 0.0
-        return (int(go2.msg.tick) - self._t0_tick_ms) / 1000.0
+        return self._t_of(go2)
+
+    def _t_of(self, go2: _Go2Sample) -> float:
+        """The controller's clock [s] at a state sample: its Go2 ``tick`` [ms] since the first."""
+        return (int(go2.msg.tick) - (self._t0_tick_ms or 0)) / 1000.0
 
     def _controller_state(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The state handed to the controller (``controller.arm_state``)."""
         if self.settings.arm_state != "commanded":
             return q, v
-        return with_commanded_arm(q, v, self._arm_cmd, self._arm_q_idx, self._arm_v_idx)
+        return with_commanded_arm(q, v, self._arm_cmd, self.robot.arm_q_indices,
+                                  self.robot.arm_v_indices)
 
     def _tick(self, now: float, tick_index: int) -> None:
         with self._lock:
@@ -634,8 +636,8 @@ class OnboardProcess:
                 # Until the placement shows in the joints, the legs get the new controller's
                 # command at the stance the twin is being put at, at rest: a silent control
                 # loop would let the firmware's 50 ms watchdog damp the legs.
-                t_s = (int(go2.msg.tick) - (self._t0_tick_ms or 0)) / 1000.0
-                self._send_command(self._controller.step(t_s, q_c, np.zeros(self.robot.nv)), now)
+                self._send_command(self._controller.step(self._t_of(go2), q_c,
+                                                         np.zeros(self.robot.nv)), now)
                 return
             self.estimator.anchor(q_c)
             self._placing = None
@@ -645,8 +647,7 @@ class OnboardProcess:
             if self._placing is not None:
                 return
         q, v = self.estimator.update(go2.msg, nero.q_rad, nero.dq_rad_s)
-        t_s = (int(go2.msg.tick) - (self._t0_tick_ms or 0)) / 1000.0
-        cmd = self._controller.step(t_s, *self._controller_state(q, v))
+        cmd = self._controller.step(self._t_of(go2), *self._controller_state(q, v))
         self._send_command(cmd, now)
         self._arm_cmd = (np.asarray(cmd.q_des)[self._arm_idx].copy(),
                          np.asarray(cmd.qd_des)[self._arm_idx].copy())

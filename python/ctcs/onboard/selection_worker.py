@@ -22,6 +22,10 @@ __all__ = ["SelectionFailed", "SelectionOutcome", "SelectionTimeout", "Selection
 log = logging.getLogger(__name__)
 
 
+#: The largest niceness increment (POSIX: 0..19).
+MAX_NICE = 19
+
+
 class SelectionFailed(RuntimeError):
     """The selection raised in the worker (the message carries the worker's error)."""
 
@@ -84,8 +88,9 @@ class SelectionWorker:
     """
 
     def __init__(self, *, warmup: bool = True, nice: int = 0) -> None:
-        if type(nice) is not int or not 0 <= nice <= 19:
-            raise ValueError(f"SelectionWorker: nice must be an int in 0..19, got {nice!r}")
+        if type(nice) is not int or not 0 <= nice <= MAX_NICE:
+            raise ValueError(f"SelectionWorker: nice must be an int in 0..{MAX_NICE}, "
+                             f"got {nice!r}")
         self._ctx = mp.get_context("spawn")
         self._warmup = warmup
         self._nice = nice

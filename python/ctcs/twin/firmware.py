@@ -280,8 +280,8 @@ class NeroFirmware:
         self.dof_adr = twin.joint_dof_adr[idx]
         self.actuator_ids = twin.actuator_ids[idx]
         self.torque_limit_Nm = twin.torque_limit_Nm[idx]
-        self._v_idx = np.array([robot.v_index(n) for n in NERO_JOINTS])
-        self._q_idx = np.array([robot.q_index(n) for n in NERO_JOINTS])
+        self._v_idx = robot.arm_v_indices
+        self._q_idx = robot.arm_q_indices
         self.v_max_rad_s = robot.model.velocityLimit[self._v_idx].copy()
         p = self.params
         self._kp, self._kd = np.array(p.kp_Nm_per_rad), np.array(p.kd_Nms_per_rad)

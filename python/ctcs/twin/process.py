@@ -562,9 +562,12 @@ class TwinProcess:
         """True when the next step applies damping (no command, or the last is stale)."""
         if self._cmd is None:
             return True
-        wall_age_s = time.perf_counter() - self._cmd_wall_s if self._paced else None
-        return go2_command_lost(self._k - self._cmd_step, self._lost_steps, wall_age_s,
-                                self.config.go2.lost_command_s)
+        return go2_command_lost(self._k - self._cmd_step, self._lost_steps,
+                                self._cmd_wall_age_s(), self.config.go2.lost_command_s)
+
+    def _cmd_wall_age_s(self) -> float | None:
+        """Wall-clock age [s] of the command in force (real time only; None in lockstep)."""
+        return time.perf_counter() - self._cmd_wall_s if self._paced else None
 
     def truth_payload(self) -> bytes:
         """The ``ctcs/twin/truth`` document of the current state (see the module docstring)."""
@@ -654,10 +657,11 @@ class TwinProcess:
             if damping:
                 if self._commanded:
                     self._watchdog_trips += 1
-                    wall = time.perf_counter() - self._cmd_wall_s if self._paced else math.nan
+                    wall = self._cmd_wall_age_s()
                     log.warning("no valid LowCmd_ for %.0f ms (simulated; %.0f ms of wall clock) "
                                 "at t = %.3f s: Go2 motors damping",
-                                1e3 * (self._k - self._cmd_step) * self.dt_s, 1e3 * wall,
+                                1e3 * (self._k - self._cmd_step) * self.dt_s,
+                                math.nan if wall is None else 1e3 * wall,
                                 self.time_s)
                 self._damping_steps += 1
             self._commanded = not damping
