@@ -157,22 +157,31 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     c_acq = acquisition_cost(q, task.q0)
     J = objective(xi, c_acq, task.weights)
     labels = [s.label for s in e.specs]
+    rho = e.capabilities().rho
+    caps = ("wrench", "reach", "mobility")
+
+    def numbers(values: Any, known: bool) -> dict[str, float | None]:
+        # null, never a silent zero: a capability that does not apply (mobility in sticking
+        # mode) or was not computed (the candidate is not T1) has no value
+        return dict(zip(caps, [None if not known or np.isnan(v) else float(v) for v in values]))
+
     out = []
     for i in range(len(q)):
         phases = []
         for p, ph in enumerate(e.phases):
             st = e.status[i, p]
+            t1 = None if st[0] == EvalStatus.NOT_EVALUATED else bool(st[0] == EvalStatus.OPTIMAL)
             phases.append({
                 "stance": list(ph),
-                "t1": bool(st[0] == EvalStatus.OPTIMAL),
+                "t1": t1,   # null: not evaluated (an earlier phase already failed T1)
                 "lp_status": {labels[l]: EvalStatus(int(st[l])).name.lower() for l in range(len(labels))},
-                "reserves": {labels[l]: float(e.value[i, p, l]) for l in range(1, len(labels))},
-                "rho": dict(zip(("wrench", "reach", "mobility"),
-                                [None if np.isnan(v) else float(v) for v in e.capabilities().rho[i, p]])),
+                "reserves": {labels[l]: (None if st[l] == EvalStatus.NOT_EVALUATED
+                                         else float(e.value[i, p, l])) for l in range(1, len(labels))},
+                "rho": numbers(rho[i, p], bool(t1)),
             })
         out.append({
             "index": i, "surface": surf[i], "certified": bool(e.certified[i]),
-            "xi": dict(zip(("wrench", "reach", "mobility"), [None if np.isnan(v) else float(v) for v in xi[i]])),
+            "xi": numbers(xi[i], bool(e.certified[i])),
             "objective": float(J[i]) if e.certified[i] else None, "c_acq": float(c_acq[i]),
             "phases": phases,
             **({"theta": [float(x) for x in theta[i]]} if theta is not None else {}),
@@ -185,11 +194,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                  f"{d['seconds']:.3f} s"]
         for c in d["candidates"]:
             x = c["xi"]
-            lines.append(f"{c['index']:4d} {c['surface']:<11} "
-                         + ("certified" if c["certified"] else "not T1   ")
-                         + f"  wrench {x['wrench']:.3g}  reach {x['reach']:.3g}"
+            line = f"{c['index']:4d} {c['surface']:<11} "
+            if c["certified"]:
+                line += (f"certified  wrench {x['wrench']:.3g}  reach {x['reach']:.3g}"
                          + (f"  mobility {x['mobility']:.3g}" if x["mobility"] is not None else "")
-                         + (f"  J {c['objective']:.4f}" if c["objective"] is not None else ""))
+                         + f"  J {c['objective']:.4f}")
+            else:
+                failed = [f"{'+'.join(ph['stance'])}: {ph['lp_status']['T1']}" for ph in c["phases"]
+                          if ph["t1"] is not True]
+                line += "not T1     " + ", ".join(failed)
+            lines.append(line)
         return "\n".join(lines)
 
     _emit(doc, args.json, text)
