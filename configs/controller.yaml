@@ -41,6 +41,7 @@ mpc:
   torque_limit_fraction: 1.0              # |u| ≤ fraction · URDF effort limit
   support_gap_time_constant_s: 0.1        # plate–plane distance d_{k+1} = exp(−dt/τ) d_k (closes a lost contact)
   support_force_min_N: 5.0                # least support normal force of a plan, and of the tracker's force-controlled normal
+  support_friction_margin: 0.7            # sticking support planned inside 0.7 μ_s (the plate's force is not controlled exactly: docs/controller.md)
   ipopt:
     tol: 1.0e-4
     constr_viol_tol_N: 1.0e-4             # rows in N, m, rad and torque/limit (docs/controller.md)

@@ -15,6 +15,7 @@ from ctcs.control import (
     ControllerConfigError,
     ControllerError,
     ReferenceError,
+    default_controller_config,
     load_controller_config,
     make_reference,
     reference_from_task,
@@ -127,6 +128,11 @@ def test_config_loads_and_validates(tmp_path, cfg):
     p.write_text(yaml.safe_dump(bad))
     with pytest.raises(ControllerConfigError, match="tracker.leg_kp_Nm_per_rad: missing"):
         load_controller_config(p)
+    for bad_margin in (0.0, 1.5):
+        bad = dict(raw, mpc=dict(raw["mpc"], support_friction_margin=bad_margin))
+        p.write_text(yaml.safe_dump(bad))
+        with pytest.raises(ControllerConfigError, match="mpc.support_friction_margin"):
+            load_controller_config(p)
     bad = dict(raw, gait=dict(raw["gait"], trot_period=0.5))
     p.write_text(yaml.safe_dump(bad))
     with pytest.raises(ControllerConfigError, match="unknown key"):
@@ -150,6 +156,9 @@ def test_reference_from_task_and_bad_references(robot):
     np.testing.assert_allclose(ref.base_velocity_mps, [0.1, 0, 0])
     stick = reference_from_task(TaskSpec(mode="sticking", ee_wrench=np.zeros(6)), robot.nominal_stand, wall)
     assert stick.support.mode.name == "STICKING" and stick.gait.kind.name == "STAND"
+    margin = default_controller_config().mpc.support_friction_margin
+    assert 0 < margin < 1
+    assert stick.support.mu_static == pytest.approx(margin * wall.mu_static, rel=1e-15)
     with pytest.raises(ReferenceError, match="support_normal"):
         make_reference(robot.nominal_stand, support="sticking")
     with pytest.raises(ReferenceError, match="unknown frame 'plate_back'"):

@@ -31,3 +31,10 @@ def sticking_start(scene):
 def walking_start(scene):
     """(task, q, surface) for paper/walking/5/20."""
     return _start("paper/walking/5/20", scene)
+
+
+@pytest.fixture(scope="session")
+def table_pull_start(scene):
+    """(task, q, surface) for paper/sticking/3/50 (50 N pulling the EE away from the support;
+    selected on a table)."""
+    return _start("paper/sticking/3/50", scene)

@@ -31,6 +31,29 @@ def test_sticking_holds_the_end_effector_under_load(sticking_start, scene, robot
     assert r.support_friction == "static"
 
 
+def test_table_stance_holds_a_sideways_pull(table_pull_start, scene, robot):
+    """50 N pulling the EE away from the table (paper/sticking/3/50): the plate carries part of
+    the pull on the table top by static friction (μ_s 0.6). Planned inside the friction margin
+    it holds; planned at the cone's edge (margin 1) the plate slid 16 mm in 4 s."""
+    from ctcs.control import default_controller_config
+
+    task, q, surface = table_pull_start
+    assert surface.startswith("table_")
+    assert default_controller_config().mpc.support_friction_margin < 1.0
+    loop = ClosedLoop(task, q_start=q, surface=surface, scene=scene, robot=robot)
+    r = loop.run(3.0)
+    assert not r.fell and r.mpc_failures == 0
+    assert r.support_slip_m is not None and r.support_slip_m < 0.005
+    assert r.support_normal_force_mean_N > 5.0
+    assert r.ee_position_rmse_m < 0.005
+    # the tracker's support force stays inside the margin's cone (inner pyramid of 0.7 μ_s)
+    mu_plan = default_controller_config().mpc.support_friction_margin * scene.surface(surface).mu_static
+    f = np.asarray(loop.controller.tracker.last_qp.support_force)
+    n = scene.surface(surface).normal
+    fn = f @ n
+    assert fn > 0 and np.linalg.norm(f - fn * n) <= mu_plan * fn * (1 + 1e-6)
+
+
 def test_walking_trots_along_the_surface(walking_start, scene, robot):
     loop = _loop(walking_start, scene, robot)
     r = loop.run(3.0)

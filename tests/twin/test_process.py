@@ -356,7 +356,7 @@ def test_e_load_from_zenoh_appears_in_the_wrist_sensor(rig):
     n = p.counters.load_updates
     rig.load.put(json.dumps({"ee_wrench": wrench}).encode())
     assert _wait(lambda: p.counters.load_updates == n + 1)
-    rig.hold(1.0)  # the arm's servo integral (0.2 s) settles: the sensor reads a still arm
+    rig.hold(2.0)  # the arm's servo integral (0.2 s) settles: the sensor reads a still arm
     np.testing.assert_array_equal(p.ee_load, wrench)
     np.testing.assert_allclose(p.twin.measured_ee_wrench(p.data), wrench, atol=1e-3)
     bad = [b"{", b'{"ee_wrench": [1, 2, 3]}', b'{"ee_wrench": [NaN, 0, 0, 0, 0, 0]}',

@@ -134,6 +134,9 @@ class MpcConfig:
     torque_limit_fraction: float
     support_gap_time_constant_s: float
     support_force_min_N: float
+    #: The MPC and the tracker plan a sticking support's force inside this fraction of its
+    #: static cone: μ_plan = margin · μ_s (docs/controller.md, "Friction margin").
+    support_friction_margin: float
     ipopt: IpoptConfig
 
     @property
@@ -279,11 +282,13 @@ def load_controller_config(path: str | Path | None = None) -> ControllerConfig:
                   mu_init_warm=pos, warm_start_push=pos)
     mpc = _fill(MpcConfig, mpc_raw, "mpc", {"weights": weights, "ipopt": ipopt},
                 dt_s=pos, ee_wrench_max=pos, torque_limit_fraction=pos,
-                support_gap_time_constant_s=pos)
+                support_gap_time_constant_s=pos, support_friction_margin=pos)
     if mpc.horizon_knots < 2:
         raise ControllerConfigError("mpc.horizon_knots: must be >= 2")
     if not 0 < mpc.torque_limit_fraction <= 1:
         raise ControllerConfigError("mpc.torque_limit_fraction: must be in (0, 1]")
+    if not 0 < mpc.support_friction_margin <= 1:
+        raise ControllerConfigError("mpc.support_friction_margin: must be in (0, 1]")
     if ipopt.max_iter < 1:
         raise ControllerConfigError("mpc.ipopt.max_iter: must be >= 1")
 

@@ -112,8 +112,8 @@ def reference_from_task(task: Any, q_ref: np.ndarray, surface: Any | None = None
 
     surface: the selected :class:`ctcs.scene.Surface` (None: ground only). p_e^d is given in
     the surface's support frame by the task: world = stance point + R_support p_e^d. Without a
-    surface the EE position of q_ref is used. Sticking tasks hold the support still (μ_s);
-    walking tasks slide it (μ_k against v_b^d).
+    surface the EE position of q_ref is used. Sticking tasks hold the support still, planned
+    inside ``mpc.support_friction_margin`` · μ_s; walking tasks slide it (μ_k against v_b^d).
 
     support_plane: "scene" — the contact point is driven onto the surface's plane as the scene
     places it (right when the state is the truth: ``ctcs sim``); "observed" — no plane point,
@@ -127,13 +127,14 @@ def reference_from_task(task: Any, q_ref: np.ndarray, surface: Any | None = None
                               base_velocity_mps=task.base_velocity_mps, support="none",
                               t_ref_s=t_ref_s, config=config, robot=robot)
     p_world = surface.stance_point_m + surface.support_rotation @ task.ee_position_m
+    cfg = config if config is not None else default_controller_config()
     return make_reference(q_ref, mode=task.mode, ee_wrench=task.ee_wrench, ee_position_m=p_world,
                           base_velocity_mps=task.base_velocity_mps,
                           support="sticking" if task.mode == "sticking" else "sliding",
                           support_frame=surface.robot_point, support_normal=surface.normal,
                           support_point_m=surface.point_m if support_plane == "scene" else None,
-                          mu_static=surface.mu_static, mu_kinetic=surface.mu_kinetic,
-                          t_ref_s=t_ref_s, config=config, robot=robot)
+                          mu_static=cfg.mpc.support_friction_margin * surface.mu_static,
+                          mu_kinetic=surface.mu_kinetic, t_ref_s=t_ref_s, config=cfg, robot=robot)
 
 
 def balanced_stand(robot: Any | None = None, *, iterations: int = 30) -> np.ndarray:

@@ -117,6 +117,11 @@ class TwinParams:
     #: factorisation per step (RK4 costs 4 evaluations and is explicit in the damping,
     #: and MuJoCo's contacts are not smooth enough to profit from a 4th-order method).
     integrator: str = "implicitfast"
+    #: Iterations of MuJoCo's noslip post-solver. MuJoCo's friction is a soft constraint, so a
+    #: contact under a steady tangential load creeps even well inside the cone: without it the
+    #: feet of a robot holding 50 N sideways crept 10–26 mm in 3 s and a 50 N table stance slid
+    #: 16 mm (docs/twin.md, "Contact"). 0 turns it off.
+    noslip_iterations: int = 10
     trunk_box_m: tuple[float, float, float] = (0.3762, 0.0935, 0.114)  #: Go2 trunk (x, y, z)
     touch_margin_m: float = 0.004   #: foot touch-sensor sphere = foot radius + this [m]
     wall_thickness_m: float = 0.10  #: wall box thickness behind its face [m]
@@ -468,6 +473,9 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
                     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                     "rk4": mujoco.mjtIntegrator.mjINT_RK4,
                     "euler": mujoco.mjtIntegrator.mjINT_EULER}[p.integrator]
+    if type(p.noslip_iterations) is not int or p.noslip_iterations < 0:
+        raise ValueError(f"noslip_iterations must be an int >= 0, got {p.noslip_iterations!r}")
+    o.noslip_iterations = p.noslip_iterations
     o.cone = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC,
               "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}[p.cone]
     solref = [p.contact_timeconst_s, p.contact_dampratio]
