@@ -79,6 +79,23 @@ def _wait(predicate, timeout_s: float = WAIT_S) -> bool:
     return True
 
 
+@pytest.fixture(scope="module")
+def twin(robot, scene):
+    """The twin as the twin process builds it: static support friction, its plate contact."""
+    from ctcs.twin import build_twin_model
+
+    return build_twin_model(robot, scene, support_friction="static",
+                            plate_contact=TwinProcessConfig().plate_contact)
+
+
+@pytest.fixture(scope="module")
+def twin_kinetic(robot, scene):
+    from ctcs.twin import build_twin_model
+
+    return build_twin_model(robot, scene, support_friction="kinetic",
+                            plate_contact=TwinProcessConfig().plate_contact)
+
+
 class Rig:
     """A twin process plus a client (zenoh session, CAN bus) talking to it."""
 

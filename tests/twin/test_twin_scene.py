@@ -107,6 +107,40 @@ def test_feet_use_the_ground_friction(robot, scene, twin_kinetic):
         assert c.dim == 3
 
 
+def _collides(m: mujoco.MjModel, a: int, b: int) -> bool:
+    """MuJoCo's contype/conaffinity rule for a geom pair."""
+    return bool((m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a]))
+
+
+def test_by_surface_plate_contact_meets_each_surface_with_its_point(robot, scene):
+    """plate_contact="by_surface": the plate box meets walls and rails (plate_face surfaces),
+    the edge pad (apex at plate_edge) meets table tops; both meet the ground and pedestals."""
+    tm = build_twin_model(robot, scene, plate_contact="by_surface")
+    m = tm.model
+    pad = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "plate_pad")
+    assert set(tm.plate_contact_geom_ids) == {tm.plate_geom_id, pad}
+    for s in scene.surfaces:
+        g = tm.surface_geom_ids[s.name]
+        face = s.robot_point == "plate_face"
+        assert _collides(m, tm.plate_geom_id, g) == face, s.name
+        assert _collides(m, pad, g) == (not face), s.name
+        for foot in tm.foot_geom_ids:
+            assert _collides(m, int(foot), g)
+    pedestals = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"surface_{s.name}_pedestal")
+                 for s in scene.surfaces if s.kind == "horizontal_top"]
+    for g in (tm.ground_geom_id, *pedestals):
+        assert _collides(m, tm.plate_geom_id, g) and _collides(m, pad, g)
+    assert not _collides(m, pad, tm.plate_geom_id)
+    # the pad's apex is the plate_edge point
+    d = tm.make_data()
+    tm.set_pin_state(d, robot.nominal_stand)
+    mujoco.mj_forward(m, d)
+    edge = d.xpos[tm.frame_body_ids["plate_edge"]]
+    n_out = d.xmat[tm.frame_body_ids["plate_edge"]].reshape(3, 3)[:, 2]
+    apex = d.geom_xpos[pad] + m.geom_size[pad, 0] * n_out
+    np.testing.assert_allclose(apex, edge, atol=1e-12)
+
+
 def test_options_and_collision_filter(robot, twin):
     m = twin.model
     assert m.opt.timestep == pytest.approx(0.002)
@@ -119,10 +153,14 @@ def test_options_and_collision_filter(robot, twin):
     env_geoms |= {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"surface_{n}_pedestal")
                   for n in twin.surface_geom_ids if n.startswith("table")}
     assert colliding == robot_geoms | env_geoms
-    for g in robot_geoms:  # robot never collides with itself, only with the environment
-        assert (m.geom_contype[g], m.geom_conaffinity[g], m.geom_priority[g]) == (1, 2, 0)
+    for g in robot_geoms:
+        assert m.geom_priority[g] == 0
     for g in env_geoms:
-        assert (m.geom_contype[g], m.geom_conaffinity[g], m.geom_priority[g]) == (2, 1, 1)
+        assert m.geom_priority[g] == 1
+    # robot never collides with itself, every robot geom with every environment geom
+    assert not any(_collides(m, a, b) for a in robot_geoms for b in robot_geoms)
+    assert not any(_collides(m, a, b) for a in env_geoms for b in env_geoms)
+    assert all(_collides(m, a, b) for a in robot_geoms for b in env_geoms)
     np.testing.assert_allclose(m.geom_size[twin.plate_geom_id],
                                0.5 * np.array(robot.description.plate.size_m))
     assert m.geom_friction[twin.ground_geom_id, 0] == pytest.approx(0.6)

@@ -70,8 +70,11 @@ SupportFriction = Literal["static", "kinetic"]
 #: How the plate touches a support: "box" (the plate box collides), or a domed pad whose apex
 #: is the named contact point — "face_pad" (plate_face, surfaces with a horizontal normal) or
 #: "edge_pad" (plate_edge, table tops); with a pad the box is visual only (docs/controller.md, "Closed loop").
-PlateContact = Literal["box", "face_pad", "edge_pad"]
-PLATE_CONTACTS = ("box", "face_pad", "edge_pad")
+#: "by_surface" — each surface meets the geometry of its robot point: the box against walls and
+#: rails (plate_face), the edge pad against table tops (plate_edge), by collision bits; for a
+#: twin that does not know in advance which surface it will be placed at (``ctcs twin``).
+PlateContact = Literal["box", "face_pad", "edge_pad", "by_surface"]
+PLATE_CONTACTS = ("box", "face_pad", "edge_pad", "by_surface")
 #: How kinetic friction on the support surfaces is realised (``support_friction="kinetic"``):
 #: "solver" — MuJoCo's friction cone; "explicit" — the surfaces are frictionless in the solver
 #: (condim 1) and :meth:`TwinModel.apply_explicit_friction` adds the Coulomb force μ_k f_n
@@ -80,9 +83,13 @@ PLATE_CONTACTS = ("box", "face_pad", "edge_pad")
 KineticFriction = Literal["solver", "explicit"]
 KINETIC_FRICTIONS = ("solver", "explicit")
 
-# Collision bitmasks (see module docstring).
+# Collision bitmasks (see module docstring). Two more robot bits, for plate_contact="by_surface":
+# the plate box (4) meets only plate_face surfaces, the edge pad (8) only plate_edge ones; the
+# ground and the table pedestals meet every robot geom.
 _ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 1, 2
 _ENV_CONTYPE, _ENV_CONAFFINITY = 2, 1
+_PLATE_BOX_BIT, _PLATE_PAD_BIT = 4, 8
+_ENV_ALL = _ENV_CONAFFINITY | _PLATE_BOX_BIT | _PLATE_PAD_BIT
 
 
 class TwinBuildError(RuntimeError):
@@ -174,8 +181,10 @@ class TwinModel:
     sensor_slices: Mapping[str, slice]    #: sensor name → slice into data.sensordata
     frame_body_ids: Mapping[str, int] = field(default_factory=dict)  #: named frames → body
     plate_contact: str = "box"        #: see :data:`PlateContact`
-    #: the plate geom that collides with the environment: ``plate_geom_id`` (box) or the pad
+    #: the plate geom that meets walls and rails: ``plate_geom_id`` (box, by_surface) or the pad
     plate_contact_geom_id: int = -1
+    #: every plate geom that collides with the environment (two with "by_surface")
+    plate_contact_geom_ids: tuple[int, ...] = ()
     #: explicit kinetic friction: surface geom id → μ_k (empty: friction from the solver)
     explicit_friction_mu: Mapping[int, float] = field(default_factory=dict)
     explicit_friction_slip_reg_mps: float = 0.005  #: see :class:`TwinParams`
@@ -256,15 +265,15 @@ class TwinModel:
         out of it (zeros without penetration). Reads ``data.contact`` (after mj_forward)."""
         surfaces = (set(int(g) for g in self.surface_geom_ids.values()) if surface_geom_id is None
                     else {int(surface_geom_id)})
-        plate = int(self.plate_contact_geom_id)
+        plates = set(self.plate_contact_geom_ids)
         depth, out = 0.0, np.zeros(3)
         for k in range(data.ncon):
             c = data.contact[k]
             g1, g2 = int(c.geom1), int(c.geom2)
-            if -float(c.dist) <= depth or not ({g1, g2} & surfaces and plate in (g1, g2)):
+            if -float(c.dist) <= depth or not ({g1, g2} & surfaces and {g1, g2} & plates):
                 continue
             n = np.array(c.frame[:3], dtype=float)  # from geom1 to geom2
-            depth, out = -float(c.dist), (n if g2 == plate else -n)
+            depth, out = -float(c.dist), (n if g2 in plates else -n)
         return depth, out
 
     def plate_normal_forces_N(self, data: mujoco.MjData) -> dict[str, float]:
@@ -272,13 +281,13 @@ class TwinModel:
         surface it touches (surface name → force; surfaces without contact are absent).
         Reads ``data.contact`` and the constraint forces (after mj_forward or mj_step)."""
         name_of = {int(g): n for n, g in self.surface_geom_ids.items()}
-        plate = int(self.plate_contact_geom_id)
+        plates = set(self.plate_contact_geom_ids)
         out: dict[str, float] = {}
         f6 = np.zeros(6)
         for k in range(data.ncon):
             c = data.contact[k]
             g1, g2 = int(c.geom1), int(c.geom2)
-            other = g2 if g1 == plate else g1 if g2 == plate else None
+            other = g2 if g1 in plates else g1 if g2 in plates else None
             if other is None or other not in name_of:
                 continue
             mujoco.mj_contactForce(self.model, data, k, f6)
@@ -509,8 +518,10 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
                     else (PLATE_EDGE_FRAME, p.plate_edge_pad_radius_m))
         if not (r > 0 and math.isfinite(r)):
             raise ValueError(f"plate pad radius must be > 0, got {r}")
-        robot_geom(body(frame), "plate_pad", mujoco.mjtGeom.mjGEOM_SPHERE, [r, 0, 0],
-                   pos=(0.0, 0.0, -r), rgba=(0.2, 0.2, 0.2, 1.0))
+        pad = robot_geom(body(frame), "plate_pad", mujoco.mjtGeom.mjGEOM_SPHERE, [r, 0, 0],
+                         pos=(0.0, 0.0, -r), rgba=(0.2, 0.2, 0.2, 1.0))
+        if plate_contact == "by_surface":
+            plate_box.contype, pad.contype, pad.conaffinity = _PLATE_BOX_BIT, _PLATE_PAD_BIT, 0
     for foot in desc.foot_frames:
         fb = body(foot)
         robot_geom(fb, f"{foot}_sphere", mujoco.mjtGeom.mjGEOM_SPHERE,
@@ -568,7 +579,7 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
         return g
 
     env_geom("ground", mujoco.mjtGeom.mjGEOM_PLANE, [p.ground_size_m, p.ground_size_m, 0.05],
-             [0, 0, 0], scene.ground_mu, (0.55, 0.6, 0.55, 1.0))
+             [0, 0, 0], scene.ground_mu, (0.55, 0.6, 0.55, 1.0)).conaffinity = _ENV_ALL
     colours = {"vertical_plane": (0.7, 0.7, 0.75, 1.0), "horizontal_top": (0.55, 0.4, 0.3, 1.0),
                "horizontal_bar": (0.4, 0.45, 0.6, 1.0)}
     for s in scene.surfaces:
@@ -576,6 +587,8 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
         mu = s.mu_static if support_friction == "static" else s.mu_kinetic
         sg = env_geom(f"surface_{s.name}", mujoco.mjtGeom.mjGEOM_BOX, half, centre, mu,
                       colours[s.kind])
+        sg.conaffinity = _ENV_CONAFFINITY | (_PLATE_BOX_BIT if s.robot_point == PLATE_FACE_FRAME
+                                             else _PLATE_PAD_BIT)
         if kinetic_friction == "explicit":
             sg.condim = 1
         if s.kind == "horizontal_top":  # pedestal under the far part of the top
@@ -584,7 +597,7 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
             zt = centre[2] - half[2]
             env_geom(f"surface_{s.name}_pedestal", mujoco.mjtGeom.mjGEOM_BOX,
                      [half[0], 0.5 * (y1 - y0), 0.5 * zt], [centre[0], 0.5 * (y0 + y1), 0.5 * zt],
-                     mu, colours[s.kind])
+                     mu, colours[s.kind]).conaffinity = _ENV_ALL
         if s.kind == "horizontal_bar":  # posts beyond the ends, for looks only
             r = 0.5 * s.params["face_height_m"] * 0.6
             for x in (centre[0] - half[0] - r, centre[0] + half[0] + r):
@@ -694,7 +707,11 @@ def build_twin_model(robot: RobotModel | None = None, scene: Scene | None = None
         sensor_slices=MappingProxyType(slices),
         frame_body_ids=MappingProxyType({f: oid(O.mjOBJ_BODY, f) for f in frames}),
         plate_contact=plate_contact,
-        plate_contact_geom_id=oid(O.mjOBJ_GEOM, "plate" if plate_contact == "box" else "plate_pad"),
+        plate_contact_geom_id=oid(O.mjOBJ_GEOM, "plate" if plate_contact in ("box", "by_surface")
+                                  else "plate_pad"),
+        plate_contact_geom_ids=tuple(oid(O.mjOBJ_GEOM, g) for g in
+                                     {"box": ("plate",), "by_surface": ("plate", "plate_pad")}.get(
+                                         plate_contact, ("plate_pad",))),
         explicit_friction_mu=MappingProxyType(
             {oid(O.mjOBJ_GEOM, f"surface_{s.name}"): float(s.mu_kinetic) for s in scene.surfaces}
             if kinetic_friction == "explicit" else {}),

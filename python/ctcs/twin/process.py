@@ -94,7 +94,7 @@ from ctcs.twin.firmware import (
     NeroFirmware,
     NeroServoParams,
 )
-from ctcs.twin.model import SupportFriction, TwinModel, build_twin_model
+from ctcs.twin.model import PLATE_CONTACTS, PlateContact, SupportFriction, TwinModel, build_twin_model
 from firmware_bridge.bridges.go2_link import LOWCMD_KEY, LOWSTATE_KEY
 from firmware_bridge.codecs.errors import CodecError, CrcMismatch
 from firmware_bridge.codecs.unitree_go import (
@@ -260,6 +260,8 @@ class TwinProcessConfig:
     zenoh: session settings (default: a peer without endpoints, in-process only);
     can: the NERO bus (default python-can ``virtual``, channel ``nero``);
     support_friction: None picks it from the task (:func:`support_friction_for`);
+    plate_contact: the plate's contact geometry (:data:`ctcs.twin.model.PlateContact`; default
+    "by_surface": the box against walls and rails, the edge pad against table tops);
     lowstate_period_steps: publish ``LowState_`` every this many physics steps (1: 500 Hz);
     truth_period_steps: publish the ground truth every this many physics steps (10: 50 Hz);
     max_lag_s: real-time mode re-anchors its clock when this far behind [s];
@@ -271,6 +273,7 @@ class TwinProcessConfig:
     zenoh: ZenohConfig = field(default_factory=ZenohConfig)
     can: CanConfig = field(default_factory=lambda: CanConfig(interface="virtual"))
     support_friction: SupportFriction | None = None
+    plate_contact: PlateContact = "by_surface"
     lowstate_period_steps: int = 1
     truth_period_steps: int = 10
     max_lag_s: float = 0.1
@@ -285,6 +288,8 @@ class TwinProcessConfig:
     nero_emulator: NeroEmulatorConfig | None = None
 
     def __post_init__(self) -> None:
+        if self.plate_contact not in PLATE_CONTACTS:
+            raise ValueError(f"plate_contact must be one of {PLATE_CONTACTS}, got {self.plate_contact!r}")
         if self.support_friction not in (None, "static", "kinetic"):
             raise ValueError(f"support_friction must be None, 'static' or 'kinetic', "
                              f"got {self.support_friction!r}")
@@ -402,10 +407,13 @@ class TwinProcess:
         friction = cfg.support_friction or support_friction_for(task)
         if twin is None:
             twin = build_twin_model(self.robot, scene if scene is not None else load_scene(),
-                                    support_friction=friction)
+                                    support_friction=friction, plate_contact=cfg.plate_contact)
         elif twin.support_friction != friction:
             raise ValueError(f"twin has support friction {twin.support_friction!r}, "
                              f"this process needs {friction!r}")
+        elif twin.plate_contact != cfg.plate_contact:
+            raise ValueError(f"twin has plate contact {twin.plate_contact!r}, "
+                             f"this process is configured for {cfg.plate_contact!r}")
         self.twin = twin
         self.model = twin.model
         self.dt_s = float(self.model.opt.timestep)
