@@ -26,9 +26,12 @@ its friction, ``condim``, ``solref`` and ``solimp`` from the environment geom:
   ``mu_kinetic`` when ``support_friction="kinetic"`` (walking tasks, the plate slides).
 
 Collision filter: robot geoms ``contype=1, conaffinity=2``; environment geoms
-``contype=2, conaffinity=1``. The robot therefore never collides with itself and the
-environment never with itself; only feet, trunk box and plate collide (with the
-environment). Visual-only geoms have ``contype=conaffinity=0``.
+``contype=2`` and ``conaffinity`` 1 plus plate bits. The robot therefore never collides with
+itself and the environment never with itself; only feet, trunk box and plate collide (with
+the environment). Visual-only geoms have ``contype=conaffinity=0``. With
+``plate_contact="by_surface"`` the plate box has ``contype=4`` and the edge pad ``contype=8``
+(both ``conaffinity=0``): walls and rails carry bit 4, table tops bit 8, the ground and the
+table pedestals both.
 
 Joint order: MuJoCo's joints, qpos and dofs follow the composite URDF tree exactly as
 Pinocchio does (checked at build time), so :mod:`ctcs.model.conventions` converts states.
