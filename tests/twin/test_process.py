@@ -33,6 +33,7 @@ from ctcs.twin.process import (
     TwinProcess,
     TwinProcessConfig,
     parse_load,
+    parse_load_document,
     support_friction_for,
 )
 from ctcs.twin.stand import StandGains, contact_gravity_compensation
@@ -92,8 +93,9 @@ def twin(robot, scene):
 def twin_kinetic(robot, scene):
     from ctcs.twin import build_twin_model
 
+    cfg = TwinProcessConfig()
     return build_twin_model(robot, scene, support_friction="kinetic",
-                            plate_contact=TwinProcessConfig().plate_contact)
+                            plate_contact=cfg.plate_contact, kinetic_friction=cfg.kinetic_friction)
 
 
 class Rig:
@@ -231,6 +233,109 @@ def test_parse_load():
                 b"\xff\xfe", b"{}"):
         with pytest.raises(LoadPayloadError):
             parse_load(bad)
+
+
+def test_parse_load_document_with_the_friction_regime():
+    from ctcs.onboard.process import encode_relay_twin_load
+
+    w, f = parse_load_document(b'{"ee_wrench": [1, 2, 3, 4, 5, 6], "support_friction": "kinetic"}')
+    np.testing.assert_array_equal(w, [1, 2, 3, 4, 5, 6])
+    assert f == "kinetic"
+    assert parse_load_document(b'{"ee_wrench": [0, 0, 0, 0, 0, 0]}')[1] is None
+    for bad in (b'{"ee_wrench": [0, 0, 0, 0, 0, 0], "support_friction": "sliding"}',
+                b'{"ee_wrench": [0, 0, 0, 0, 0, 0], "support_friction": 1}',
+                b'{"support_friction": "static"}'):
+        with pytest.raises(LoadPayloadError):
+            parse_load_document(bad)
+    # what the controller sends for a walking task
+    w, f = parse_load_document(encode_relay_twin_load([0, 20, 0, 0, 0, 0], "kinetic"))
+    np.testing.assert_array_equal(w, [0, 20, 0, 0, 0, 0])
+    assert f == "kinetic"
+    assert parse_load_document(encode_relay_twin_load([0, 0, -5, 0, 0, 0]))[1] is None
+
+
+def _surface_friction(proc, name: str) -> tuple[float, int]:
+    g = proc.twin.surface_geom_ids[name]
+    return float(proc.model.geom_friction[g, 0]), int(proc.model.geom_condim[g])
+
+
+def test_a_load_document_switches_the_support_friction(robot, scene, twin):
+    """SPEC §8: the twin uses μ_k for the support in walking tasks and μ_s in sticking ones.
+    A twin started without a task learns the regime with the task's load."""
+    from ctcs.task import preset
+
+    wall = scene.surface("wall")
+    r = Rig(robot, scene, twin)
+    try:
+        p = r.proc
+        assert p.support_friction == "static"
+        assert _surface_friction(p, "wall") == (pytest.approx(wall.mu_static), 3)
+        n = p.counters.load_updates
+        r.load.put(json.dumps({"ee_wrench": [0, 20, 0, 0, 0, 0], "support_friction": "kinetic"}).encode())
+        assert _wait(lambda: p.counters.load_updates == n + 1)
+        p.step(1)
+        assert p.support_friction == "kinetic"
+        # explicit kinetic friction (docs/twin.md): frictionless in the solver, μ_k applied
+        assert _surface_friction(p, "wall") == (pytest.approx(wall.mu_kinetic), 1)
+        assert p.twin.explicit_friction_mu[p.twin.surface_geom_ids["wall"]] == wall.mu_kinetic
+        assert json.loads(p.truth_payload())["support_friction"] == "kinetic"
+        np.testing.assert_array_equal(p.ee_load, [0, 20, 0, 0, 0, 0])
+        r.load.put(json.dumps({"ee_wrench": [0, 0, 0, 0, 0, 0]}).encode())  # regime unchanged
+        assert _wait(lambda: p.counters.load_updates == n + 2)
+        p.step(1)
+        assert p.support_friction == "kinetic"
+        r.load.put(json.dumps({"ee_wrench": [0, 0, 0, 0, 0, 0], "support_friction": "sliding"}).encode())
+        assert _wait(lambda: p.counters.load_rejected == 1)
+        p.set_support_friction(preset("paper/sticking/5/20").support_friction)
+        p.step(1)
+        assert p.support_friction == "static" and _surface_friction(p, "wall")[1] == 3
+        assert not np.any(p.data.qfrc_applied)
+        with pytest.raises(ValueError, match="support friction"):
+            p.set_support_friction("sliding")  # type: ignore[arg-type]
+    finally:
+        r.close()
+
+
+def test_switched_twin_steps_as_one_built_for_the_regime(robot, scene, twin, twin_kinetic):
+    """Two paths agree: a twin started static and switched to kinetic before its first step
+    follows, step for step, a twin started kinetic. The robot leans its plate on the wall and,
+    uncommanded (the Go2 motors damp), slides down it: the wall's friction decides the motion
+    (a twin left static moves differently)."""
+    wall = scene.surface("wall")
+    d = twin.make_data()
+    twin.set_pin_state(d, robot.nominal_stand)
+    mujoco.mj_forward(twin.model, d)
+    face = d.xpos[twin.frame_body_ids["plate_face"]]
+    q = robot.nominal_stand.copy()
+    q[:3] += (float(wall.normal @ (wall.point_m - face)) - 0.002) * wall.normal  # 2 mm into it
+    q[:3] += np.array([wall.point_m[0] - face[0], 0.0, 0.0])   # in front of the wall's middle
+
+    def twin_process(model, friction):
+        cfg = TwinProcessConfig(support_friction=friction,
+                                can=CanConfig(interface="virtual", channel=f"sw-{uuid.uuid4().hex[:8]}"))
+        proc = TwinProcess(cfg, robot=robot, scene=scene, twin=model)
+        proc.set_ee_load([0.0, 30.0, 0.0, 0.0, 0.0, 0.0])   # pushes the robot onto the wall
+        proc.place(q)
+        return proc
+
+    switched, built, static = (twin_process(twin, "static"), twin_process(twin_kinetic, "kinetic"),
+                               twin_process(twin, "static"))
+    try:
+        switched.set_support_friction("kinetic")
+        forces = []
+        for _ in range(150):
+            for p in (switched, built, static):
+                p.step(1)
+            forces.append(built.twin.plate_normal_forces_N(built.data).get("wall", 0.0))
+        assert switched.support_friction == built.support_friction == "kinetic"
+        assert np.mean(np.array(forces) > 1.0) > 0.5, "the plate did not lean on the wall"
+        assert max(forces) < 300.0
+        np.testing.assert_allclose(switched.data.qpos, built.data.qpos, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(switched.data.qvel, built.data.qvel, rtol=0, atol=1e-7)
+        assert np.max(np.abs(static.data.qpos - built.data.qpos)) > 1e-5
+    finally:
+        for p in (switched, built, static):
+            p.close()
 
 
 def test_support_friction_follows_the_task_mode():

@@ -113,32 +113,33 @@ def _collides(m: mujoco.MjModel, a: int, b: int) -> bool:
 
 
 def test_by_surface_plate_contact_meets_each_surface_with_its_point(robot, scene):
-    """plate_contact="by_surface": the plate box meets walls and rails (plate_face surfaces),
-    the edge pad (apex at plate_edge) meets table tops; both meet the ground and pedestals."""
+    """plate_contact="by_surface": each surface meets the plate geometry ``ctcs sim`` gives it —
+    the face pad (apex at plate_face) the wall, the box the rails, the edge pad (apex at
+    plate_edge) the table tops; all three meet the ground and the table pedestals."""
     tm = build_twin_model(robot, scene, plate_contact="by_surface")
     m = tm.model
-    pad = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "plate_pad")
-    assert set(tm.plate_contact_geom_ids) == {tm.plate_geom_id, pad}
+    gid = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)  # noqa: E731
+    face, edge, box = gid("plate_face_pad"), gid("plate_edge_pad"), tm.plate_geom_id
+    assert set(tm.plate_contact_geom_ids) == {box, face, edge} and tm.plate_contact_geom_id == face
+    meets = {"vertical_plane": face, "horizontal_bar": box, "horizontal_top": edge}
     for s in scene.surfaces:
         g = tm.surface_geom_ids[s.name]
-        face = s.robot_point == "plate_face"
-        assert _collides(m, tm.plate_geom_id, g) == face, s.name
-        assert _collides(m, pad, g) == (not face), s.name
+        for plate in (box, face, edge):
+            assert _collides(m, plate, g) == (plate == meets[s.kind]), (s.name, plate)
         for foot in tm.foot_geom_ids:
             assert _collides(m, int(foot), g)
-    pedestals = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"surface_{s.name}_pedestal")
-                 for s in scene.surfaces if s.kind == "horizontal_top"]
+    pedestals = [gid(f"surface_{s.name}_pedestal") for s in scene.surfaces if s.kind == "horizontal_top"]
     for g in (tm.ground_geom_id, *pedestals):
-        assert _collides(m, tm.plate_geom_id, g) and _collides(m, pad, g)
-    assert not _collides(m, pad, tm.plate_geom_id)
-    # the pad's apex is the plate_edge point
+        assert all(_collides(m, plate, g) for plate in (box, face, edge))
+    assert not any(_collides(m, a, b) for a in (box, face, edge) for b in (box, face, edge))
+    # each pad's apex is its contact point
     d = tm.make_data()
     tm.set_pin_state(d, robot.nominal_stand)
     mujoco.mj_forward(m, d)
-    edge = d.xpos[tm.frame_body_ids["plate_edge"]]
-    n_out = d.xmat[tm.frame_body_ids["plate_edge"]].reshape(3, 3)[:, 2]
-    apex = d.geom_xpos[pad] + m.geom_size[pad, 0] * n_out
-    np.testing.assert_allclose(apex, edge, atol=1e-12)
+    for pad, frame in ((face, "plate_face"), (edge, "plate_edge")):
+        b_ = tm.frame_body_ids[frame]
+        apex = d.geom_xpos[pad] + m.geom_size[pad, 0] * d.xmat[b_].reshape(3, 3)[:, 2]
+        np.testing.assert_allclose(apex, d.xpos[b_], atol=1e-12)
 
 
 def test_options_and_collision_filter(robot, twin):

@@ -510,7 +510,7 @@ class OnboardProcess:
         sw.controller = None
         q_c = np.asarray(sw.result["candidate"]["q"], dtype=float)
         if self.twin:
-            self._load_pub.put(encode_relay_twin_load(sw.task.ee_wrench))
+            self._load_pub.put(encode_relay_twin_load(sw.task.ee_wrench, sw.task.support_friction))
             self._place_pub.put(encode_place(q_c))
             self._placing = (sw, q_c, now + self.settings.place_timeout_s)
             self._set_mode("placing")
@@ -766,12 +766,17 @@ def _counters_dict(counters: Any) -> dict[str, Any]:
     return asdict(counters)
 
 
-def encode_relay_twin_load(ee_wrench: Any) -> bytes:
-    """The twin's load document ``{"ee_wrench": [6]}`` (schema ``ctcs.twin.load/1``)."""
+def encode_relay_twin_load(ee_wrench: Any, support_friction: str | None = None) -> bytes:
+    """The twin's load document ``{"ee_wrench": [6], "support_friction": …}`` (schema
+    ``ctcs.twin.load/1``): the task's end-effector load [N, N·m] and, if given, the friction
+    regime of the supports ("static" sticking, "kinetic" walking; SPEC §8)."""
     import json
 
     w = [float(x) for x in np.asarray(ee_wrench, dtype=float)]
-    return json.dumps({"schema": "ctcs.twin.load/1", "ee_wrench": w}).encode()
+    doc: dict[str, Any] = {"schema": "ctcs.twin.load/1", "ee_wrench": w}
+    if support_friction is not None:
+        doc["support_friction"] = support_friction
+    return json.dumps(doc).encode()
 
 
 def encode_place(q: np.ndarray) -> bytes:

@@ -115,6 +115,12 @@ class TaskSpec:
         return self.mode == "walking"
 
     @property
+    def support_friction(self) -> str:
+        """The friction regime of the support contact: "static" (sticking: the contact holds
+        still, μ_s) or "kinetic" (walking: it slides, μ_k against the sliding direction)."""
+        return "kinetic" if self.walking else "static"
+
+    @property
     def speed_mps(self) -> float:
         return float(np.linalg.norm(self.base_velocity_mps))
 

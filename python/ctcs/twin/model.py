@@ -29,9 +29,9 @@ Collision filter: robot geoms ``contype=1, conaffinity=2``; environment geoms
 ``contype=2`` and ``conaffinity`` 1 plus plate bits. The robot therefore never collides with
 itself and the environment never with itself; only feet, trunk box and plate collide (with
 the environment). Visual-only geoms have ``contype=conaffinity=0``. With
-``plate_contact="by_surface"`` the plate box has ``contype=4`` and the edge pad ``contype=8``
-(both ``conaffinity=0``): walls and rails carry bit 4, table tops bit 8, the ground and the
-table pedestals both.
+``plate_contact="by_surface"`` the plate box has ``contype=4``, the edge pad ``contype=8`` and
+the face pad ``contype=16`` (all ``conaffinity=0``): rails carry bit 4, table tops bit 8, the
+wall bit 16, the ground and the table pedestals all three.
 
 Joint order: MuJoCo's joints, qpos and dofs follow the composite URDF tree exactly as
 Pinocchio does (checked at build time), so :mod:`ctcs.model.conventions` converts states.
@@ -70,12 +70,14 @@ ROOT_JOINT = "root_joint"
 IMU_LINK = "imu"
 
 SupportFriction = Literal["static", "kinetic"]
+SUPPORT_FRICTIONS = ("static", "kinetic")
 #: How the plate touches a support: "box" (the plate box collides), or a domed pad whose apex
 #: is the named contact point — "face_pad" (plate_face, surfaces with a horizontal normal) or
 #: "edge_pad" (plate_edge, table tops); with a pad the box is visual only (docs/controller.md, "Closed loop").
-#: "by_surface" — each surface meets the geometry of its robot point: the box against walls and
-#: rails (plate_face), the edge pad against table tops (plate_edge), by collision bits; for a
-#: twin that does not know in advance which surface it will be placed at (``ctcs twin``).
+#: "by_surface" — each surface meets the geometry ``ctcs sim`` gives it, by collision bits: the
+#: face pad against walls, the box against rails (a 4 cm bar is narrower than the face pad's
+#: dome), the edge pad against table tops; for a twin that does not know in advance which
+#: surface it will be placed at (``ctcs twin``).
 PlateContact = Literal["box", "face_pad", "edge_pad", "by_surface"]
 PLATE_CONTACTS = ("box", "face_pad", "edge_pad", "by_surface")
 #: How kinetic friction on the support surfaces is realised (``support_friction="kinetic"``):
@@ -86,13 +88,16 @@ PLATE_CONTACTS = ("box", "face_pad", "edge_pad", "by_surface")
 KineticFriction = Literal["solver", "explicit"]
 KINETIC_FRICTIONS = ("solver", "explicit")
 
-# Collision bitmasks (see module docstring). Two more robot bits, for plate_contact="by_surface":
-# the plate box (4) meets only plate_face surfaces, the edge pad (8) only plate_edge ones; the
-# ground and the table pedestals meet every robot geom.
+# Collision bitmasks (see module docstring). Three more robot bits, for plate_contact="by_surface":
+# the plate box (4) meets only rails, the edge pad (8) only table tops, the face pad (16) only
+# the wall; the ground and the table pedestals meet every robot geom.
 _ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 1, 2
 _ENV_CONTYPE, _ENV_CONAFFINITY = 2, 1
-_PLATE_BOX_BIT, _PLATE_PAD_BIT = 4, 8
-_ENV_ALL = _ENV_CONAFFINITY | _PLATE_BOX_BIT | _PLATE_PAD_BIT
+_PLATE_BOX_BIT, _EDGE_PAD_BIT, _FACE_PAD_BIT = 4, 8, 16
+_ENV_ALL = _ENV_CONAFFINITY | _PLATE_BOX_BIT | _EDGE_PAD_BIT | _FACE_PAD_BIT
+#: by_surface: the plate geometry bit each surface kind carries
+_KIND_PLATE_BIT = {"vertical_plane": _FACE_PAD_BIT, "horizontal_bar": _PLATE_BOX_BIT,
+                   "horizontal_top": _EDGE_PAD_BIT}
 
 
 class TwinBuildError(RuntimeError):
@@ -184,9 +189,9 @@ class TwinModel:
     sensor_slices: Mapping[str, slice]    #: sensor name → slice into data.sensordata
     frame_body_ids: Mapping[str, int] = field(default_factory=dict)  #: named frames → body
     plate_contact: str = "box"        #: see :data:`PlateContact`
-    #: the plate geom that meets walls and rails: ``plate_geom_id`` (box, by_surface) or the pad
+    #: the plate geom that meets a wall: ``plate_geom_id`` (box) or the (face) pad
     plate_contact_geom_id: int = -1
-    #: every plate geom that collides with the environment (two with "by_surface")
+    #: every plate geom that collides with the environment (three with "by_surface")
     plate_contact_geom_ids: tuple[int, ...] = ()
     #: explicit kinetic friction: surface geom id → μ_k (empty: friction from the solver)
     explicit_friction_mu: Mapping[int, float] = field(default_factory=dict)
@@ -448,7 +453,7 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
         raise ValueError("kinetic_friction='explicit' needs support_friction='kinetic'")
     if plate_contact not in PLATE_CONTACTS:
         raise ValueError(f"plate_contact must be one of {PLATE_CONTACTS}, got {plate_contact!r}")
-    if support_friction not in ("static", "kinetic"):
+    if support_friction not in SUPPORT_FRICTIONS:
         raise ValueError(
             f"support_friction must be 'static' or 'kinetic', got {support_friction!r}")
     if not (timestep_s > 0 and math.isfinite(timestep_s)):
@@ -517,14 +522,21 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
         # The frames' z axes are the outward normals (configs/robot/assembly.yaml), so a sphere
         # centred r behind the frame origin has its apex at the contact point.
         plate_box.contype = plate_box.conaffinity = 0
-        frame, r = ((PLATE_FACE_FRAME, p.plate_face_pad_radius_m) if plate_contact == "face_pad"
-                    else (PLATE_EDGE_FRAME, p.plate_edge_pad_radius_m))
-        if not (r > 0 and math.isfinite(r)):
-            raise ValueError(f"plate pad radius must be > 0, got {r}")
-        pad = robot_geom(body(frame), "plate_pad", mujoco.mjtGeom.mjGEOM_SPHERE, [r, 0, 0],
-                         pos=(0.0, 0.0, -r), rgba=(0.2, 0.2, 0.2, 1.0))
+        pads = {"face_pad": ((PLATE_FACE_FRAME, p.plate_face_pad_radius_m, "plate_pad", 1),),
+                "edge_pad": ((PLATE_EDGE_FRAME, p.plate_edge_pad_radius_m, "plate_pad", 1),),
+                "by_surface": ((PLATE_FACE_FRAME, p.plate_face_pad_radius_m, "plate_face_pad",
+                                _FACE_PAD_BIT),
+                               (PLATE_EDGE_FRAME, p.plate_edge_pad_radius_m, "plate_edge_pad",
+                                _EDGE_PAD_BIT))}[plate_contact]
+        for frame, r, name, bit in pads:
+            if not (r > 0 and math.isfinite(r)):
+                raise ValueError(f"plate pad radius must be > 0, got {r}")
+            pad = robot_geom(body(frame), name, mujoco.mjtGeom.mjGEOM_SPHERE, [r, 0, 0],
+                             pos=(0.0, 0.0, -r), rgba=(0.2, 0.2, 0.2, 1.0))
+            if plate_contact == "by_surface":
+                pad.contype, pad.conaffinity = bit, 0
         if plate_contact == "by_surface":
-            plate_box.contype, pad.contype, pad.conaffinity = _PLATE_BOX_BIT, _PLATE_PAD_BIT, 0
+            plate_box.contype = _PLATE_BOX_BIT
     for foot in desc.foot_frames:
         fb = body(foot)
         robot_geom(fb, f"{foot}_sphere", mujoco.mjtGeom.mjGEOM_SPHERE,
@@ -590,8 +602,7 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
         mu = s.mu_static if support_friction == "static" else s.mu_kinetic
         sg = env_geom(f"surface_{s.name}", mujoco.mjtGeom.mjGEOM_BOX, half, centre, mu,
                       colours[s.kind])
-        sg.conaffinity = _ENV_CONAFFINITY | (_PLATE_BOX_BIT if s.robot_point == PLATE_FACE_FRAME
-                                             else _PLATE_PAD_BIT)
+        sg.conaffinity = _ENV_CONAFFINITY | _KIND_PLATE_BIT[s.kind]
         if kinetic_friction == "explicit":
             sg.condim = 1
         if s.kind == "horizontal_top":  # pedestal under the far part of the top
@@ -710,11 +721,11 @@ def build_twin_model(robot: RobotModel | None = None, scene: Scene | None = None
         sensor_slices=MappingProxyType(slices),
         frame_body_ids=MappingProxyType({f: oid(O.mjOBJ_BODY, f) for f in frames}),
         plate_contact=plate_contact,
-        plate_contact_geom_id=oid(O.mjOBJ_GEOM, "plate" if plate_contact in ("box", "by_surface")
-                                  else "plate_pad"),
-        plate_contact_geom_ids=tuple(oid(O.mjOBJ_GEOM, g) for g in
-                                     {"box": ("plate",), "by_surface": ("plate", "plate_pad")}.get(
-                                         plate_contact, ("plate_pad",))),
+        plate_contact_geom_id=oid(O.mjOBJ_GEOM, {"box": "plate", "by_surface": "plate_face_pad"}.get(
+            plate_contact, "plate_pad")),
+        plate_contact_geom_ids=tuple(oid(O.mjOBJ_GEOM, g) for g in {
+            "box": ("plate",), "by_surface": ("plate", "plate_face_pad", "plate_edge_pad")}.get(
+                plate_contact, ("plate_pad",))),
         explicit_friction_mu=MappingProxyType(
             {oid(O.mjOBJ_GEOM, f"surface_{s.name}"): float(s.mu_kinetic) for s in scene.surfaces}
             if kinetic_friction == "explicit" else {}),

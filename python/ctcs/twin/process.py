@@ -94,7 +94,16 @@ from ctcs.twin.firmware import (
     NeroFirmware,
     NeroServoParams,
 )
-from ctcs.twin.model import PLATE_CONTACTS, PlateContact, SupportFriction, TwinModel, build_twin_model
+from ctcs.twin.model import (
+    KINETIC_FRICTIONS,
+    PLATE_CONTACTS,
+    SUPPORT_FRICTIONS,
+    KineticFriction,
+    PlateContact,
+    SupportFriction,
+    TwinModel,
+    build_twin_model,
+)
 from firmware_bridge.bridges.go2_link import LOWCMD_KEY, LOWSTATE_KEY
 from firmware_bridge.codecs.errors import CodecError, CrcMismatch
 from firmware_bridge.codecs.unitree_go import (
@@ -236,21 +245,36 @@ def parse_place(payload: bytes | bytearray | memoryview | None, nq: int) -> np.n
 
 
 def parse_load(payload: bytes | bytearray | memoryview | None) -> np.ndarray:
-    """The wrench (6,) [N, N·m] of a load document ``{"ee_wrench": [6 numbers]}``
-    (optional ``"schema": "ctcs.twin.load/1"``; no other keys; finite numbers only).
+    """The wrench (6,) [N, N·m] of a load document (:func:`parse_load_document`)."""
+    return parse_load_document(payload)[0]
+
+
+def parse_load_document(payload: bytes | bytearray | memoryview | None
+                        ) -> tuple[np.ndarray, SupportFriction | None]:
+    """(wrench (6,) [N, N·m], support friction or None) of a load document
+    ``{"ee_wrench": [6 numbers], "support_friction": "static" | "kinetic"}`` — the task's
+    conditions for the twin: its end-effector load and the friction regime of the supports
+    (optional; absent leaves the regime unchanged). Optional ``"schema": "ctcs.twin.load/1"``;
+    no other keys; finite numbers only.
 
     Raises:
         LoadPayloadError: empty, too large, not UTF-8 JSON, duplicate or unknown keys,
-            wrong schema, ``ee_wrench`` missing or not 6 finite numbers.
+            wrong schema, ``ee_wrench`` missing or not 6 finite numbers, an unknown
+            ``support_friction``.
     """
-    doc = _parse_json_object(payload, {"ee_wrench"}, LOAD_SCHEMA)
-    return _finite_numbers(doc, "ee_wrench", 6)
+    doc = _parse_json_object(payload, {"ee_wrench", "support_friction"}, LOAD_SCHEMA)
+    friction = doc.get("support_friction")
+    if friction is not None and friction not in SUPPORT_FRICTIONS:
+        raise LoadPayloadError(f"support_friction: expected one of {list(SUPPORT_FRICTIONS)}, "
+                               f"got {str(friction)[:40]!r}")
+    return _finite_numbers(doc, "ee_wrench", 6), friction
 
 
 def support_friction_for(task: TaskSpec | None) -> SupportFriction:
     """The twin's single support friction coefficient for a task (SPEC §8): μ_static
-    ("static") for sticking tasks and without a task, μ_kinetic ("kinetic") for walking."""
-    return "kinetic" if task is not None and task.walking else "static"
+    ("static") for sticking tasks and without a task, μ_kinetic ("kinetic") for walking
+    (:attr:`ctcs.TaskSpec.support_friction`)."""
+    return "static" if task is None else task.support_friction  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
@@ -259,7 +283,11 @@ class TwinProcessConfig:
 
     zenoh: session settings (default: a peer without endpoints, in-process only);
     can: the NERO bus (default python-can ``virtual``, channel ``nero``);
-    support_friction: None picks it from the task (:func:`support_friction_for`);
+    support_friction: the initial friction regime of the supports, None picks it from the task
+    (:func:`support_friction_for`); a load document can switch it at any step boundary;
+    kinetic_friction: how the kinetic regime is realised (:data:`ctcs.twin.model.KineticFriction`;
+    default "explicit": Coulomb friction applied by the twin, the surfaces frictionless in the
+    solver, as in ``ctcs sim``);
     plate_contact: the plate's contact geometry (:data:`ctcs.twin.model.PlateContact`; default
     "by_surface": the box against walls and rails, the edge pad against table tops);
     lowstate_period_steps: publish ``LowState_`` every this many physics steps (1: 500 Hz);
@@ -273,6 +301,7 @@ class TwinProcessConfig:
     zenoh: ZenohConfig = field(default_factory=ZenohConfig)
     can: CanConfig = field(default_factory=lambda: CanConfig(interface="virtual"))
     support_friction: SupportFriction | None = None
+    kinetic_friction: KineticFriction = "explicit"
     plate_contact: PlateContact = "by_surface"
     lowstate_period_steps: int = 1
     truth_period_steps: int = 10
@@ -288,6 +317,9 @@ class TwinProcessConfig:
     nero_emulator: NeroEmulatorConfig | None = None
 
     def __post_init__(self) -> None:
+        if self.kinetic_friction not in KINETIC_FRICTIONS:
+            raise ValueError(f"kinetic_friction must be one of {KINETIC_FRICTIONS}, "
+                             f"got {self.kinetic_friction!r}")
         if self.plate_contact not in PLATE_CONTACTS:
             raise ValueError(f"plate_contact must be one of {PLATE_CONTACTS}, got {self.plate_contact!r}")
         if self.support_friction not in (None, "static", "kinetic"):
@@ -386,7 +418,10 @@ class TwinProcess:
     support friction, whose ``ee_wrench`` is applied from the start and whose ``q0`` is
     the initial state unless ``q0`` is given; q0: initial Pinocchio configuration (nq,)
     [m, xyzw, rad] (default the task's, else ``robot.nominal_stand``), zero velocity;
-    twin: a prebuilt twin (its support friction must match).
+    twin: a prebuilt twin for the initial friction regime (its support friction, plate contact
+    and kinetic realisation must match the configuration); the other regime's twin is built
+    here. The two share every size and index, so one ``mjData`` steps with either:
+    :meth:`set_support_friction` (or a load document) swaps them at a step boundary.
 
     Opens the zenoh session and the CAN bus at once; :meth:`close` (or ``with``) releases
     them. :meth:`step` and the run methods must be called from one thread; zenoh
@@ -405,15 +440,27 @@ class TwinProcess:
         self.robot = robot if robot is not None else load_robot()
         self.task = task
         friction = cfg.support_friction or support_friction_for(task)
+        scene = scene if scene is not None else load_scene()
+
+        def build(regime: SupportFriction) -> TwinModel:
+            return build_twin_model(self.robot, scene, support_friction=regime,
+                                    plate_contact=cfg.plate_contact,
+                                    kinetic_friction=cfg.kinetic_friction if regime == "kinetic"
+                                    else "solver")
+
         if twin is None:
-            twin = build_twin_model(self.robot, scene if scene is not None else load_scene(),
-                                    support_friction=friction, plate_contact=cfg.plate_contact)
+            twin = build(friction)
         elif twin.support_friction != friction:
             raise ValueError(f"twin has support friction {twin.support_friction!r}, "
                              f"this process needs {friction!r}")
         elif twin.plate_contact != cfg.plate_contact:
             raise ValueError(f"twin has plate contact {twin.plate_contact!r}, "
                              f"this process is configured for {cfg.plate_contact!r}")
+        elif friction == "kinetic" and bool(twin.explicit_friction_mu) != (cfg.kinetic_friction == "explicit"):
+            raise ValueError(f"twin's kinetic friction does not match kinetic_friction="
+                             f"{cfg.kinetic_friction!r}")
+        other: SupportFriction = "kinetic" if friction == "static" else "static"
+        self._twins: dict[str, TwinModel] = {friction: twin, other: build(other)}
         self.twin = twin
         self.model = twin.model
         self.dt_s = float(self.model.opt.timestep)
@@ -442,6 +489,7 @@ class TwinProcess:
         self._pending_cmd: Go2MotorCommand | None = None
         self._pending_cmd_wall_s = -math.inf
         self._pending_load: np.ndarray | None = None
+        self._pending_friction: SupportFriction | None = None
         self._pending_place: np.ndarray | None = None
         self._frozen_steps = 0
         self._count: Counter[str] = Counter()     # written by zenoh callbacks, under _lock
@@ -509,7 +557,7 @@ class TwinProcess:
 
     def _on_load(self, payload: bytes) -> None:
         try:
-            wrench = parse_load(payload)
+            wrench, friction = parse_load_document(payload)
         except LoadPayloadError as exc:
             with self._lock:
                 self._count["load_rejected"] += 1
@@ -517,6 +565,8 @@ class TwinProcess:
             return
         with self._lock:
             self._pending_load = wrench
+            if friction is not None:
+                self._pending_friction = friction
             self._count["load_updates"] += 1
 
     def _on_place(self, payload: bytes) -> None:
@@ -548,6 +598,20 @@ class TwinProcess:
             raise ValueError(f"ee load must be 6 finite numbers, got {wrench_world!r}")
         with self._lock:
             self._pending_load = w
+
+    def set_support_friction(self, regime: SupportFriction) -> None:
+        """Switch the supports' friction regime ("static": μ_s, "kinetic": μ_k) at the next
+        step boundary (a load document's ``support_friction`` does the same). Raises
+        ValueError on an unknown regime."""
+        if regime not in SUPPORT_FRICTIONS:
+            raise ValueError(f"support friction must be one of {SUPPORT_FRICTIONS}, got {regime!r}")
+        with self._lock:
+            self._pending_friction = regime
+
+    @property
+    def support_friction(self) -> SupportFriction:
+        """The friction regime of the supports in force."""
+        return self.twin.support_friction
 
     @property
     def ee_load(self) -> np.ndarray:
@@ -583,6 +647,7 @@ class TwinProcess:
         return json.dumps({"schema": TRUTH_SCHEMA, "t_s": self.time_s, "q": q.tolist(),
                            "v": v.tolist(),
                            "plate_normal_force_N": self._plate_forces,
+                           "support_friction": self.twin.support_friction,
                            "go2_watchdog_trips": self._watchdog_trips,
                            "go2_damping_steps": self._damping_steps}).encode()
 
@@ -634,13 +699,24 @@ class TwinProcess:
                  np.round(d.qpos[self.twin.base_qpos_adr:self.twin.base_qpos_adr + 3], 4).tolist(),
                  1e3 * backoff)
 
+    def _switch_friction(self, regime: SupportFriction) -> None:
+        """Step in the twin of ``regime`` from this boundary on (same mjData; the explicit
+        friction of the old regime is dropped, the new one's starts with the next step's
+        contacts)."""
+        old = self.twin.support_friction
+        self.twin = self._twins[regime]
+        self.model = self.twin.model
+        self.data.qfrc_applied[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        log.info("twin support friction %s -> %s at t = %.3f s", old, regime, self.time_s)
+
     def step(self, n: int = 1) -> None:
         """Advance n physics steps (n × dt of simulated time), lockstep."""
         if self._closed:
             raise RuntimeError("TwinProcess is closed")
         if type(n) is not int or n < 0:
             raise ValueError(f"n must be an int >= 0, got {n!r}")
-        m, d = self.model, self.data
+        d = self.data
         port, publisher = self._port, self._publisher
         assert port is not None and publisher is not None
         period = self.config.lowstate_period_steps
@@ -650,9 +726,13 @@ class TwinProcess:
                 cmd, self._pending_cmd = self._pending_cmd, None
                 cmd_wall_s = self._pending_cmd_wall_s
                 load, self._pending_load = self._pending_load, None
+                friction, self._pending_friction = self._pending_friction, None
                 place, self._pending_place = self._pending_place, None
             if cmd is not None:
                 self._cmd, self._cmd_step, self._cmd_wall_s = cmd, self._k, cmd_wall_s
+            if friction is not None and friction != self.twin.support_friction:
+                self._switch_friction(friction)
+            m = self.model
             if load is not None:   # before a placement of the same step: it holds this load
                 self.twin.set_ee_wrench(d, load)
                 self._ee_load = load
@@ -685,6 +765,9 @@ class TwinProcess:
                     # contacts and their forces of the same acceleration stage (mj_step1 below
                     # rebuilds the contacts for x_{k+1} before their forces are solved)
                     self._plate_forces = self.twin.plate_normal_forces_N(d)
+                # explicit kinetic friction of the next step from this step's contacts and
+                # forces (consistent here, not after mj_step1); zero in the static regime
+                self.twin.apply_explicit_friction(d)
                 mujoco.mj_step1(m, d)
             self._k += 1
             # 5. outputs at t_{k+1}
