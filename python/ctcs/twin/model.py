@@ -134,8 +134,8 @@ class TwinParams:
     integrator: str = "implicitfast"
     #: Iterations of MuJoCo's noslip post-solver. MuJoCo's friction is a soft constraint, so a
     #: contact under a steady tangential load creeps even well inside the cone: without it the
-    #: feet of a robot holding 50 N sideways crept 10–26 mm in 3 s and a 50 N table stance slid
-    #: 16 mm (docs/twin.md, "Contact"). 0 turns it off.
+    #: feet of a robot standing against 30 N sideways moved 4–7 mm in 2 s, those of a 50 N table
+    #: stance 4–28 mm in 3 s (docs/twin.md, "No creep"). 0 turns it off.
     noslip_iterations: int = 10
     trunk_box_m: tuple[float, float, float] = (0.3762, 0.0935, 0.114)  #: Go2 trunk (x, y, z)
     touch_margin_m: float = 0.004   #: foot touch-sensor sphere = foot radius + this [m]

@@ -10,10 +10,12 @@
   steps (default every step: 500 Hz of simulated time).
 * CAN: NERO commands are fed to the emulated firmware every step; its feedback frames go
   out at its own rates (200 Hz joints and motors, 50 Hz status) in simulated time.
-* ``ctcs/twin/load`` (subscribed): ``{"ee_wrench": [fx, fy, fz, mx, my, mz]}`` (N, N·m,
-  the wrench applied TO the end effector, world axes; optional
+* ``ctcs/twin/load`` (subscribed): ``{"ee_wrench": [fx, fy, fz, mx, my, mz],
+  "support_friction": "static" | "kinetic"}`` (N, N·m, the wrench applied TO the end
+  effector, world axes; the supports' friction regime, optional: absent keeps it; optional
   ``"schema": "ctcs.twin.load/1"``); anything else is rejected and counted
-  (``load_rejected``). :meth:`TwinProcess.set_ee_load` does the same locally.
+  (``load_rejected``). :meth:`TwinProcess.set_ee_load` and
+  :meth:`TwinProcess.set_support_friction` do the same locally.
 * ``ctcs/twin/place`` (subscribed, twin only — the robot has no such key):
   ``{"q": [nq numbers]}`` (Pinocchio configuration [m, xyzw, rad]; optional
   ``"schema": "ctcs.twin.place/1"``): at the next step boundary the robot is put at ``q``
