@@ -39,7 +39,7 @@ def test_feet_hold_a_sideways_load(robot, scene):
     default = TwinParams().noslip_iterations
     assert default > 0
     held = _foot_drift_m(robot, scene, default)
-    # what remains is the foot sphere rolling (r 22 mm) as the legs deflect, not slip
+    # what remains is likely the foot sphere rolling (r 22 mm) as the legs deflect
     assert held.max() < 2.0e-3, f"feet moved {np.round(1e3 * held, 2)} mm"
     crept = _foot_drift_m(robot, scene, 0)
     assert crept.max() > 2.0 * held.max(), "without noslip the soft friction creeps"
