@@ -49,8 +49,7 @@ def main() -> None:
             name = f"paper/{args.mode}/{d}/{mag}"
             task = preset(name)
             c = make_candidates(task, ev, args.candidates_per_surface, args.seed)
-            idx = np.array([ev.scene.names.index(c.surface_names[i]) for i in c.surface_index])
-            e = ev.evaluate(task, c.q, idx)
+            e = ev.evaluate(task, c.q, c.scene_index(ev.scene.names))
             xi = e.capabilities().xi
             per_surface = {c.surface_names[s]: [int(e.certified[c.surface_index == s].sum()),
                                                 int((c.surface_index == s).sum())]

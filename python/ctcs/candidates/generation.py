@@ -83,6 +83,12 @@ class CandidateSet:
     def __len__(self) -> int:
         return int(self.surface_index.shape[0])
 
+    def scene_index(self, scene_names: Sequence[str]) -> np.ndarray:
+        """(N,) int: each candidate's surface as an index into ``scene_names`` (a scene's
+        ``names``)."""
+        names = list(scene_names)
+        return np.array([names.index(self.surface_names[i]) for i in self.surface_index], dtype=int)
+
     def indices(self, surface: str) -> np.ndarray:
         """Indices of the candidates on one surface."""
         if surface not in self.surface_names:

@@ -48,9 +48,7 @@ class Condition:
         self.candidates = candidates
         self.evaluator = evaluator
         self.ground_only = ground_only
-        names = evaluator.scene.names
-        self.scene_index = np.array([names.index(candidates.surface_names[i])
-                                     for i in candidates.surface_index], dtype=int)
+        self.scene_index = candidates.scene_index(evaluator.scene.names)
         self.c_acq = (acquisition_cost(candidates.q, task.q0) if len(candidates)
                       else np.zeros(0))
         self.specs = evaluator.specs(self.eval_task.walking)

@@ -184,7 +184,7 @@ class ClosedLoop:
         self.q_start = q0.copy()
         self.pushes = tuple(pushes)
         self.plan_drops = tuple(plan_drops)
-        self.support_friction = "static" if task.mode == "sticking" else "kinetic"
+        self.support_friction = task.support_friction
         pc = self.config.plate_contact
         if pc == "auto":
             pc = "box" if self.surface.kind == "horizontal_bar" else "pad"

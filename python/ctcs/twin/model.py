@@ -522,8 +522,9 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
         # The frames' z axes are the outward normals (configs/robot/assembly.yaml), so a sphere
         # centred r behind the frame origin has its apex at the contact point.
         plate_box.contype = plate_box.conaffinity = 0
-        pads = {"face_pad": ((PLATE_FACE_FRAME, p.plate_face_pad_radius_m, "plate_pad", 1),),
-                "edge_pad": ((PLATE_EDGE_FRAME, p.plate_edge_pad_radius_m, "plate_pad", 1),),
+        # (frame, radius, geom name, by_surface collision bit or None: the robot's own bits)
+        pads = {"face_pad": ((PLATE_FACE_FRAME, p.plate_face_pad_radius_m, "plate_pad", None),),
+                "edge_pad": ((PLATE_EDGE_FRAME, p.plate_edge_pad_radius_m, "plate_pad", None),),
                 "by_surface": ((PLATE_FACE_FRAME, p.plate_face_pad_radius_m, "plate_face_pad",
                                 _FACE_PAD_BIT),
                                (PLATE_EDGE_FRAME, p.plate_edge_pad_radius_m, "plate_edge_pad",
@@ -533,7 +534,7 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
                 raise ValueError(f"plate pad radius must be > 0, got {r}")
             pad = robot_geom(body(frame), name, mujoco.mjtGeom.mjGEOM_SPHERE, [r, 0, 0],
                              pos=(0.0, 0.0, -r), rgba=(0.2, 0.2, 0.2, 1.0))
-            if plate_contact == "by_surface":
+            if bit is not None:
                 pad.contype, pad.conaffinity = bit, 0
         if plate_contact == "by_surface":
             plate_box.contype = _PLATE_BOX_BIT

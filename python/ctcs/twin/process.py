@@ -291,7 +291,8 @@ class TwinProcessConfig:
     default "explicit": Coulomb friction applied by the twin, the surfaces frictionless in the
     solver, as in ``ctcs sim``);
     plate_contact: the plate's contact geometry (:data:`ctcs.twin.model.PlateContact`; default
-    "by_surface": the box against walls and rails, the edge pad against table tops);
+    "by_surface": the face pad against the wall, the box against rails, the edge pad against
+    table tops);
     lowstate_period_steps: publish ``LowState_`` every this many physics steps (1: 500 Hz);
     truth_period_steps: publish the ground truth every this many physics steps (10: 50 Hz);
     max_lag_s: real-time mode re-anchors its clock when this far behind [s];
@@ -324,8 +325,8 @@ class TwinProcessConfig:
                              f"got {self.kinetic_friction!r}")
         if self.plate_contact not in PLATE_CONTACTS:
             raise ValueError(f"plate_contact must be one of {PLATE_CONTACTS}, got {self.plate_contact!r}")
-        if self.support_friction not in (None, "static", "kinetic"):
-            raise ValueError(f"support_friction must be None, 'static' or 'kinetic', "
+        if self.support_friction is not None and self.support_friction not in SUPPORT_FRICTIONS:
+            raise ValueError(f"support_friction must be None or one of {SUPPORT_FRICTIONS}, "
                              f"got {self.support_friction!r}")
         for name in ("lowstate_period_steps", "truth_period_steps"):
             n = getattr(self, name)
