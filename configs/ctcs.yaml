@@ -57,4 +57,5 @@ ctcs:
   eps_pr: {wrench: 30.0, reach: 0.30, mobility: 0.10}   # probe tolerances [N scaled, m, m/s] (docs/selection.md)
   eps_x: {wrench: 30.0, reach: 0.30, mobility: 0.10}    # cross-anchor tolerances [N scaled, m, m/s]
   n_short: 500                # shortlist evaluated exactly
+  consensus_margin: 0.25      # Ĵ: median reserves over the anchors within d_own + this (metric units; null: own anchor only; docs/selection.md)
   fixed_contact_surface: wall # Fixed-Contact baseline: the candidate nearest the nominal θ here

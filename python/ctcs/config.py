@@ -94,6 +94,7 @@ class CtcsConfig:
     eps_pr: dict[str, float]
     eps_x: dict[str, float]
     n_short: int
+    consensus_margin: float | None
     fixed_contact_surface: str
 
 
@@ -132,6 +133,15 @@ def _pair(v: Any) -> tuple[float, float]:
     return (a, b)
 
 
+def _margin_or_none(v: Any) -> float | None:
+    if v is None:
+        return None
+    m = float(v)
+    if not (math.isfinite(m) and m >= 0.0):
+        raise ValueError(f"expected a finite number >= 0 or null, got {v!r}")
+    return m
+
+
 def load_config(path: str | Path | None = None) -> Config:
     p = Path(path) if path is not None else configs_dir() / "ctcs.yaml"
     raw = yaml.safe_load(p.read_text())
@@ -148,7 +158,7 @@ def load_config(path: str | Path | None = None) -> Config:
         lp=_section(raw, "lp", LpConfig),
         acquisition=_section(raw, "acquisition", AcquisitionConfig),
         candidates=_section(raw, "candidates", CandidateConfig, cand_pairs),
-        ctcs=_section(raw, "ctcs", CtcsConfig),
+        ctcs=_section(raw, "ctcs", CtcsConfig, {"consensus_margin": _margin_or_none}),
         source_path=p,
     )
 

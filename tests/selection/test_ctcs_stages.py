@@ -132,6 +132,54 @@ def test_cross_anchor_disagreement_triggers_exact_evaluation(sticking_run, evalu
     assert 0 <= at.stats.counts["cross_anchor_reevaluations"] - extra <= 1
 
 
+def test_consensus_is_the_median_over_the_anchors_about_as_near(sticking_run, evaluator):
+    """Ĵ of a member still predicted = J of the per-reserve median over every valid anchor on its
+    surface within d_own + margin (its own anchor always in), recomputed here member by member;
+    with consensus off, the prediction of its own anchor."""
+    diameter = 1.6  # a few groups per surface at 24 candidates, so members see several anchors
+    margin = 0.5
+    runs = {}
+    for on in (True, False):
+        cond = sticking_run.condition()
+        algo = Ctcs(cond, _cfg(evaluator, delta_grp=diameter, n_short=1,
+                               consensus_margin=margin if on else None))
+        algo.run()
+        runs[on] = (cond, algo)
+    cond, algo = runs[True]
+    d1 = cond.d1
+    anchors = [g for g in algo.groups if g.anchor is not None]
+    feature = {int(m): g.X[r] for g in algo.groups for r, m in enumerate(g.members)}
+    checked = several = 0
+    for k, i in enumerate(d1):
+        if algo.exact_before_shortlist[k]:
+            np.testing.assert_allclose(algo.j_hat[k], cond.objective_of(cond.exact_xi([i]), [i]))
+            continue
+        s = cond.scene_index[i]
+        x = feature[int(i)]
+        own = algo.groups[algo.owner[i]].anchor
+        d_own = np.linalg.norm(x - feature[own.index])
+        preds = []
+        for g in anchors:
+            if g.surface == s and np.linalg.norm(x - feature[g.anchor.index]) <= d_own + margin:
+                preds.append(algo._predict(g.anchor, np.array([i]))[1][0])
+        val = np.median(np.array(preds), axis=0)[None]
+        st = algo.pred_status[[i]]
+        np.testing.assert_allclose(algo.j_hat[k],
+                                   cond.objective_of(cond.capabilities_of(st, val), [i])[0],
+                                   rtol=0, atol=1e-9)
+        checked += 1
+        several += len(preds) > 1
+    assert checked > 0 and several > 0
+    cond0, algo0 = runs[False]
+    for k, i in enumerate(d1):
+        if not algo0.exact_before_shortlist[k]:
+            g = algo0.groups[algo0.owner[i]]
+            st, val = algo0._predict(g.anchor, np.array([i]))
+            np.testing.assert_allclose(
+                algo0.j_hat[k], cond0.objective_of(cond0.capabilities_of(st, val), [i])[0],
+                rtol=0, atol=1e-9)
+
+
 def test_shortlist_covering_d1_equals_exhaustive(walking_run, evaluator):
     cond = walking_run.condition()
     algo = Ctcs(cond, _cfg(evaluator, n_short=10**6))

@@ -251,6 +251,7 @@ class Ctcs:
             c.exact(np.concatenate(exact_members))
         self.stats.timings_s["validation"] = time.perf_counter() - t0
 
+        self.groups = final  #: the final groups (anchor or exact_all), for introspection
         t0 = time.perf_counter()
         for gid, g in enumerate(final):
             self._assign(gid, g)
@@ -260,6 +261,9 @@ class Ctcs:
             t0 = time.perf_counter()
             self._cross_anchor(final, feats)
             self.stats.timings_s["validation"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        j_consensus = self._consensus(final, feats)
+        self.stats.timings_s["prediction"] += time.perf_counter() - t0
 
         # Ranking by Ĵ (exact where available), exact shortlist, exact argmax.
         t0 = time.perf_counter()
@@ -276,6 +280,11 @@ class Ctcs:
             c.exact(d1[orphan])
             xi_hat[orphan] = c.exact_xi(d1[orphan])
         J_hat = c.objective_of(xi_hat, d1)
+        if j_consensus:
+            pos = np.searchsorted(d1, list(j_consensus))
+            J_hat[pos] = list(j_consensus.values())
+        self.j_hat = J_hat                                   #: Ĵ over D1 (exact where known)
+        self.exact_before_shortlist = c.store.have[d1].copy()  #: D1 members exact before it
         self.ranking = d1[np.argsort(-J_hat, kind="stable")]  #: D1 by decreasing Ĵ
         short = self.ranking[: cfg.n_short]
         c.exact(short)
@@ -284,6 +293,45 @@ class Ctcs:
         J = c.objective_of(c.exact_xi(exact), exact)
         self.stats.timings_s["shortlist"] = time.perf_counter() - t0
         return exact[np.argsort(-J, kind="stable")]
+
+    def _consensus(self, groups: list[Group], feats: dict[int, tuple[np.ndarray, np.ndarray]]
+                   ) -> dict[int, float]:
+        """Ĵ of every member still predicted, from the anchors about as near to it as its own:
+        each reserve is the median of its predictions from every valid anchor on the member's
+        surface within d_own + ``consensus_margin`` (d_own: the distance to its own anchor, which
+        is always in), and ρ, ξ, Ĵ follow from those reserves.
+
+        One anchor's first-order model is accurate only within ~0.1 of the metric while members
+        sit ~1 from it (docs/selection.md); anchors at a similar distance err differently, and
+        a median per reserve keeps one collapsed LP prediction from zeroing ρ.
+        Returns {candidate index: Ĵ}; empty when ``consensus_margin`` is None."""
+        c, margin = self.cond, self.cfg.consensus_margin
+        out: dict[int, float] = {}
+        if margin is None:
+            return out
+        anchors = [(gid, g) for gid, g in enumerate(groups) if g.anchor is not None]
+        for s, (idx, X) in feats.items():
+            mine = [(gid, g) for gid, g in anchors if g.surface == s]
+            todo_mask = ~c.store.have[idx] & (self.owner[idx] >= 0)
+            if len(mine) < 2 or not todo_mask.any():
+                continue
+            todo = idx[todo_mask]
+            pos = {int(i): k for k, i in enumerate(idx)}
+            AX = np.array([X[pos[g.anchor.index]] for _, g in mine])
+            gids = np.array([gid for gid, _ in mine])
+            D = cdist(X[todo_mask], AX)                                   # (n_todo, A)
+            own = self.owner[todo][:, None] == gids[None, :]
+            d_own = D[own]                                                # one per member
+            near = own | (D <= d_own[:, None] + margin)
+            Vp = np.full((len(todo), len(mine), c.P, c.L), np.nan)
+            for a, (_, g) in enumerate(mine):
+                rows = np.flatnonzero(near[:, a])
+                if len(rows):
+                    Vp[rows, a] = self._predict(g.anchor, todo[rows])[1]
+            val = np.nanmedian(Vp, axis=1)
+            J = c.objective_of(c.capabilities_of(self.pred_status[todo], val), todo)
+            out.update(zip(todo.tolist(), J.tolist()))
+        return out
 
     def _cross_anchor(self, groups: list[Group], feats: dict[int, tuple[np.ndarray, np.ndarray]]) -> None:
         """Members (not yet exact) within Δ_grp of another group's anchor on their surface are
