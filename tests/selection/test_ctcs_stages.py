@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ctcs.capability.evaluator import EvalStatus
-from ctcs.selection.ctcs import Ctcs
+from ctcs.selection.ctcs import Ctcs, _median_over_present
 from ctcs.selection.grouping import dmax_order
 
 
@@ -178,6 +178,17 @@ def test_consensus_is_the_median_over_the_anchors_about_as_near(sticking_run, ev
             np.testing.assert_allclose(
                 algo0.j_hat[k], cond0.objective_of(cond0.capabilities_of(st, val), [i])[0],
                 rtol=0, atol=1e-9)
+
+
+def test_median_over_present_equals_nanmedian():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n, A = int(rng.integers(1, 8)), int(rng.integers(1, 9))
+        V = rng.normal(size=(n, A, 2, 3))
+        present = rng.random((n, A)) < 0.5
+        present[np.arange(n), rng.integers(0, A, n)] = True
+        ref = np.nanmedian(np.where(present[:, :, None, None], V, np.nan), axis=1)
+        np.testing.assert_allclose(_median_over_present(V, present), ref, rtol=0, atol=1e-15)
 
 
 def test_shortlist_covering_d1_equals_exhaustive(walking_run, evaluator):

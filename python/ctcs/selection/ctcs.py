@@ -26,6 +26,21 @@ _KINDS = {LpKind.WRENCH: "wrench", LpKind.REACH: "reach", LpKind.MOBILITY: "mobi
 _CAP_INDEX = {"wrench": 0, "reach": 1, "mobility": 2}
 
 
+def _median_over_present(V: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """Median over axis 1 of V (n, A, ...) of the entries where present (n, A) is True (at
+    least one per row); the rest may hold anything. A sort, not np.nanmedian (10× slower)."""
+    n, A = present.shape
+    flat = np.where(present[:, :, None], V.reshape(n, A, -1), np.inf)
+    flat.sort(axis=1)
+    k = present.sum(axis=1)
+    lo = ((k - 1) // 2)[:, None, None]
+    hi = (k // 2)[:, None, None]
+    idx = np.broadcast_to(lo, (n, 1, flat.shape[2]))
+    med = 0.5 * (np.take_along_axis(flat, idx, axis=1)
+                 + np.take_along_axis(flat, np.broadcast_to(hi, idx.shape), axis=1))
+    return med.reshape(n, *V.shape[2:])
+
+
 @dataclass
 class Anchor:
     index: int                 #: candidate index
@@ -323,12 +338,12 @@ class Ctcs:
             own = self.owner[todo][:, None] == gids[None, :]
             d_own = D[own]                                                # one per member
             near = own | (D <= d_own[:, None] + margin)
-            Vp = np.full((len(todo), len(mine), c.P, c.L), np.nan)
+            Vp = np.zeros((len(todo), len(mine), c.P, c.L))
             for a, (_, g) in enumerate(mine):
                 rows = np.flatnonzero(near[:, a])
                 if len(rows):
                     Vp[rows, a] = self._predict(g.anchor, todo[rows])[1]
-            val = np.nanmedian(Vp, axis=1)
+            val = _median_over_present(Vp, near)
             J = c.objective_of(c.capabilities_of(self.pred_status[todo], val), todo)
             out.update(zip(todo.tolist(), J.tolist()))
         return out
