@@ -233,3 +233,19 @@ def test_walking_selection_checks_both_trot_phases(walking_run, evaluator):
         evaluator.scene.names.index(res.surface)]))
     assert e.status.shape[1] == 2 and np.all(e.status[0, :, 0] == EvalStatus.OPTIMAL)
     assert res.capabilities["mobility"] == pytest.approx(e.capabilities().xi[0][2], rel=1e-9)
+
+
+@pytest.mark.parametrize("value, ok", [("0.25", 0.25), ("null", None), ("-0.1", False),
+                                       (".nan", False), ("abc", False)])
+def test_consensus_margin_is_checked_when_the_config_loads(tmp_path, value, ok):
+    from ctcs.config import ConfigError, load_config
+    from ctcs.paths import configs_dir
+    text = (configs_dir() / "ctcs.yaml").read_text()
+    line = next(l for l in text.splitlines() if l.strip().startswith("consensus_margin:"))
+    p = tmp_path / "ctcs.yaml"
+    p.write_text(text.replace(line, f"  consensus_margin: {value}"))
+    if ok is False:
+        with pytest.raises(ConfigError, match="consensus_margin"):
+            load_config(p)
+    else:
+        assert load_config(p).ctcs.consensus_margin == ok
