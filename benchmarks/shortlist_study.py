@@ -56,15 +56,15 @@ def study_condition(job: tuple[str, int, int, int]) -> dict:
     pos = {int(i): k for k, i in enumerate(d1)}
     group = np.full(len(d1), -1)
     dist = np.zeros(len(d1))
-    for gid, g in enumerate(getattr(algo, "groups", [])):
+    for gid, g in enumerate(algo.groups):
         k = np.array([pos[int(m)] for m in g.members], dtype=int)
         group[k] = gid
         if g.anchor is not None:
             a = int(np.flatnonzero(g.members == g.anchor.index)[0])
             dist[k] = np.linalg.norm(g.X - g.X[a], axis=1)
     return {"grid_index": grid_index, "group": group, "dist": dist, "preset": name, "seed": seed, "d1": d1,
-            "j_hat": getattr(algo, "j_hat", np.zeros(0)), "j": J,
-            "exact_before": getattr(algo, "exact_before_shortlist", np.zeros(0, dtype=bool)),
+            "j_hat": algo.j_hat, "j": J,
+            "exact_before": algo.exact_before_shortlist,
             "ctcs_s": ctcs_s, "s_per_exact": rest_s / max(n_rest, 1)}
 
 

@@ -277,7 +277,7 @@ class Ctcs:
             self._cross_anchor(final, feats)
             self.stats.timings_s["validation"] += time.perf_counter() - t0
         t0 = time.perf_counter()
-        j_consensus = self._consensus(final, feats)
+        cons_idx, cons_j = self._consensus(final, feats)
         self.stats.timings_s["prediction"] += time.perf_counter() - t0
 
         # Ranking by Ĵ (exact where available), exact shortlist, exact argmax.
@@ -295,9 +295,7 @@ class Ctcs:
             c.exact(d1[orphan])
             xi_hat[orphan] = c.exact_xi(d1[orphan])
         J_hat = c.objective_of(xi_hat, d1)
-        if j_consensus:
-            pos = np.searchsorted(d1, list(j_consensus))
-            J_hat[pos] = list(j_consensus.values())
+        J_hat[np.searchsorted(d1, cons_idx)] = cons_j
         self.j_hat = J_hat                                   #: Ĵ over D1 (exact where known)
         self.exact_before_shortlist = c.store.have[d1].copy()  #: D1 members exact before it
         self.ranking = d1[np.argsort(-J_hat, kind="stable")]  #: D1 by decreasing Ĵ
@@ -309,8 +307,24 @@ class Ctcs:
         self.stats.timings_s["shortlist"] = time.perf_counter() - t0
         return exact[np.argsort(-J, kind="stable")]
 
+    def _still_predicted(self, groups: list[Group],
+                         feats: dict[int, tuple[np.ndarray, np.ndarray]]):
+        """Per surface with at least two valid anchors: (todo, mine, D) — the members not yet
+        exact, that surface's (group id, group) with an anchor, and the metric distances
+        (n_todo, A) from each member to each of those anchors."""
+        c = self.cond
+        anchors = [(gid, g) for gid, g in enumerate(groups) if g.anchor is not None]
+        for s, (idx, X) in feats.items():
+            mine = [(gid, g) for gid, g in anchors if g.surface == s]
+            todo_mask = ~c.store.have[idx] & (self.owner[idx] >= 0)
+            if len(mine) < 2 or not todo_mask.any():
+                continue
+            pos = {int(i): k for k, i in enumerate(idx)}
+            AX = np.array([X[pos[g.anchor.index]] for _, g in mine])
+            yield idx[todo_mask], mine, cdist(X[todo_mask], AX)
+
     def _consensus(self, groups: list[Group], feats: dict[int, tuple[np.ndarray, np.ndarray]]
-                   ) -> dict[int, float]:
+                   ) -> tuple[np.ndarray, np.ndarray]:
         """Ĵ of every member still predicted, from the anchors about as near to it as its own:
         each reserve is the median of its predictions from every valid anchor on the member's
         surface within d_own + ``consensus_margin`` (d_own: the distance to its own anchor, which
@@ -319,52 +333,33 @@ class Ctcs:
         One anchor's first-order model is accurate only within ~0.1 of the metric while members
         sit ~1 from it (docs/selection.md); anchors at a similar distance err differently, and
         a median per reserve keeps one collapsed LP prediction from zeroing ρ.
-        Returns {candidate index: Ĵ}; empty when ``consensus_margin`` is None."""
+        Returns (candidate indices, their Ĵ); empty when ``consensus_margin`` is None."""
         c, margin = self.cond, self.cfg.consensus_margin
-        out: dict[int, float] = {}
-        if margin is None:
-            return out
-        anchors = [(gid, g) for gid, g in enumerate(groups) if g.anchor is not None]
-        for s, (idx, X) in feats.items():
-            mine = [(gid, g) for gid, g in anchors if g.surface == s]
-            todo_mask = ~c.store.have[idx] & (self.owner[idx] >= 0)
-            if len(mine) < 2 or not todo_mask.any():
-                continue
-            todo = idx[todo_mask]
-            pos = {int(i): k for k, i in enumerate(idx)}
-            AX = np.array([X[pos[g.anchor.index]] for _, g in mine])
-            gids = np.array([gid for gid, _ in mine])
-            D = cdist(X[todo_mask], AX)                                   # (n_todo, A)
-            own = self.owner[todo][:, None] == gids[None, :]
-            d_own = D[own]                                                # one per member
-            near = own | (D <= d_own[:, None] + margin)
-            Vp = np.zeros((len(todo), len(mine), c.P, c.L))
-            for a, (_, g) in enumerate(mine):
-                rows = np.flatnonzero(near[:, a])
-                if len(rows):
-                    Vp[rows, a] = self._predict(g.anchor, todo[rows])[1]
-            val = _median_over_present(Vp, near)
-            J = c.objective_of(c.capabilities_of(self.pred_status[todo], val), todo)
-            out.update(zip(todo.tolist(), J.tolist()))
-        return out
+        idx_out: list[np.ndarray] = []
+        j_out: list[np.ndarray] = []
+        if margin is not None:
+            for todo, mine, D in self._still_predicted(groups, feats):
+                gids = np.array([gid for gid, _ in mine])
+                own = self.owner[todo][:, None] == gids[None, :]
+                near = own | (D <= D[own][:, None] + margin)      # D[own]: d_own, one per member
+                Vp = np.zeros((len(todo), len(mine), c.P, c.L))
+                for a, (_, g) in enumerate(mine):
+                    rows = np.flatnonzero(near[:, a])
+                    if len(rows):
+                        Vp[rows, a] = self._predict(g.anchor, todo[rows])[1]
+                val = _median_over_present(Vp, near)
+                idx_out.append(todo)
+                j_out.append(c.objective_of(c.capabilities_of(self.pred_status[todo], val), todo))
+        if not idx_out:
+            return np.zeros(0, dtype=int), np.zeros(0)
+        return np.concatenate(idx_out), np.concatenate(j_out)
 
     def _cross_anchor(self, groups: list[Group], feats: dict[int, tuple[np.ndarray, np.ndarray]]) -> None:
         """Members (not yet exact) within Δ_grp of another group's anchor on their surface are
         predicted from that anchor too; a capability disagreement over ε_× → exact evaluation.
         Vectorised per anchor: one batched prediction of all its foreign neighbours."""
         c, cfg = self.cond, self.cfg
-        anchors = [(gid, g) for gid, g in enumerate(groups) if g.anchor is not None]
-        for s, (idx, X) in feats.items():
-            mine = [(gid, g) for gid, g in anchors if g.surface == s]
-            if len(mine) < 2:
-                continue
-            pos = {int(i): k for k, i in enumerate(idx)}
-            todo_mask = ~c.store.have[idx] & (self.owner[idx] >= 0)
-            todo = idx[todo_mask]
-            if len(todo) == 0:
-                continue
-            AX = np.array([X[pos[g.anchor.index]] for _, g in mine])
-            D = cdist(X[todo_mask], AX)                       # (n_todo, A)
+        for todo, mine, D in self._still_predicted(groups, feats):
             gids = np.array([gid for gid, _ in mine])
             foreign = (D <= cfg.delta_grp) & (self.owner[todo][:, None] != gids[None, :])
             checked = foreign.any(axis=1)
