@@ -115,17 +115,35 @@ class Condition:
         return idx
 
     def gradients(self, idx: np.ndarray, Y: np.ndarray) -> np.ndarray:
-        """d(reserve)/dθ (len(idx), P, L, nθ) at exactly evaluated candidates idx."""
+        """d(reserve)/dθ (len(idx), P, L, nθ) at candidates idx (Y: their D_θq, (n, nv, nθ)).
+
+        The call solves every LP of idx exactly to get the optimal primal–dual pairs, so it is
+        also their exact evaluation: candidates not yet in the store are recorded there and
+        counted, as :meth:`exact` would (no candidate is solved twice for an anchor). The
+        call's time, the derivative assemblies included, counts in ``exact_seconds``."""
+        idx = np.asarray(idx, dtype=int)
         ev = self.evaluator
         rp, normal, mu_s, mu_k, present = ev._support_arrays(self.scene_index[idx], self.ground_only)
         from ctcs.capability.evaluator import phase_masks
 
         t = self.eval_task
+        t0 = time.perf_counter()
         out = ev._core.gradients(np.ascontiguousarray(self.candidates.q[idx]), rp, normal, mu_s,
                                  mu_k, present, t.walking, t.ee_wrench, t.base_velocity_mps,
                                  t.R_T, t.ell_w_m, t.tau_s, phase_masks(t, self.phases),
                                  np.ascontiguousarray(Y), threads=ev.threads)
         self.lp_solves += int(out["lp_solves"])
+        first = np.zeros(len(idx), dtype=bool)
+        first[np.unique(idx, return_index=True)[1]] = True
+        rec = first & ~self.store.have[idx]
+        self.exact_seconds += time.perf_counter() - t0
+        if rec.any():
+            j = idx[rec]
+            self.store.status[j] = out["status"][rec]
+            self.store.value[j] = out["value"][rec]
+            self.store.margin[j] = out["margin"][rec]
+            self.store.have[j] = True
+            self.exact_evaluations += int(rec.sum())
         return out["grad"]
 
     # --------------------------------------------------------------------- capabilities

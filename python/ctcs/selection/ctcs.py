@@ -152,36 +152,35 @@ class Ctcs:
 
     def _find_anchors(self, groups: list[Group]) -> None:
         """Rounds: evaluate the next member (ascending d_max) of every group without an anchor,
-        batched; accept the first that passes R1 and R2."""
+        batched; accept the first that passes R1 and R2.
+
+        A trial is evaluated together with its gradients (one call: the solve that gives the
+        exact values also gives the primal–dual pairs the gradients need), so an accepted
+        anchor is never solved twice; a rejected trial's gradients are dropped (most trials
+        pass: e.g. 112 anchors from 116 trials in ``paper/sticking/9/50``)."""
         c = self.cond
         orders = [dmax_order(g.X)[0] for g in groups]
         ptr = [0] * len(groups)
         pending = [k for k in range(len(groups))]
         while pending:
-            trial = [int(groups[k].members[orders[k][ptr[k]]]) for k in pending]
-            c.exact(np.array(trial))
+            trial = np.array([int(groups[k].members[orders[k][ptr[k]]]) for k in pending])
+            Y = self.realizer.sensitivity(c.candidates.theta[trial],
+                                          c.candidates.surface_index[trial])
+            G = c.gradients(trial, Y)
             self.stats.counts["anchor_trials"] += len(trial)
-            accepted: list[int] = []
             still: list[int] = []
-            for k, i in zip(pending, trial):
+            for j, (k, i) in enumerate(zip(pending, trial)):
+                i = int(i)
                 if self._passes_r1_r2(i):
-                    accepted.append(k)
+                    groups[k].anchor = Anchor(i, c.candidates.theta[i].copy(),
+                                              c.store.status[i].copy(), c.store.value[i].copy(), G[j])
+                    self.stats.counts["anchors"] += 1
                 else:
                     ptr[k] += 1
                     if ptr[k] >= len(groups[k].members):
                         groups[k].exact_all = True  # every member was tried: all exact
                     else:
                         still.append(k)
-            if accepted:
-                idx = np.array([int(groups[k].members[orders[k][ptr[k]]]) for k in accepted])
-                Y = self.realizer.sensitivity(c.candidates.theta[idx],
-                                              c.candidates.surface_index[idx])
-                G = c.gradients(idx, Y)
-                for j, k in enumerate(accepted):
-                    i = int(idx[j])
-                    groups[k].anchor = Anchor(i, c.candidates.theta[i].copy(),
-                                              c.store.status[i].copy(), c.store.value[i].copy(), G[j])
-                    self.stats.counts["anchors"] += 1
             pending = still
 
     def _assign(self, gid: int, g: Group) -> None:
