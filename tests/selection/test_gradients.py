@@ -9,35 +9,48 @@ import numpy as np
 import pytest
 
 from ctcs.candidates import CandidateRealizer
-from ctcs.capability.evaluator import EvalStatus
+from ctcs.capability.evaluator import EvalStatus, LpKind
+
+
+def _anchors(run, evaluator, count=4):
+    cond = run.condition()
+    cands = run.candidates
+    idx = cond.d1[:: max(1, len(cond.d1) // count)][:count]
+    realizer = CandidateRealizer(run.task, evaluator.scene, surfaces=cands.surface_names,
+                                 robot=evaluator.robot, config=evaluator.config)
+    Y = realizer.sensitivity(cands.theta[idx], cands.surface_index[idx])
+    G = cond.gradients(idx, Y)  # also their exact evaluation, recorded in the store
+    return cond, realizer, idx, Y, G
 
 
 @pytest.fixture(scope="module")
 def anchors(sticking_run, evaluator):
-    cond = sticking_run.condition()
-    cands = sticking_run.candidates
-    idx = cond.d1[:: max(1, len(cond.d1) // 4)][:4]
-    cond.exact(idx)
-    realizer = CandidateRealizer(sticking_run.task, evaluator.scene, surfaces=cands.surface_names,
-                                 robot=evaluator.robot, config=evaluator.config)
-    Y = realizer.sensitivity(cands.theta[idx], cands.surface_index[idx])
-    G = cond.gradients(idx, Y)
-    return cond, realizer, idx, Y, G
+    return _anchors(sticking_run, evaluator)
 
 
-def test_batch_gradient_matches_solve_one_through_Y(anchors, sticking_run, evaluator):
-    cond, _, idx, Y, G = anchors
-    checked = 0
+@pytest.mark.parametrize("mode", ["sticking", "walking"])
+def test_batch_gradient_matches_solve_one_through_Y(mode, request, evaluator):
+    """Every optimal directional LP of every phase (the trot phases and mobility LPs in
+    walking): the batch path (one assembly per phase and shape at each perturbed q, the other
+    LPs' t columns from WholeBodyLp::t_column) against solve_one (each LP assembled by itself,
+    central differences along the tangent axes) contracted with Y."""
+    run = request.getfixturevalue(f"{mode}_run")
+    cond, _, idx, Y, G = _anchors(run, evaluator, count=3)
+    assert cond.store.have[idx].all() and cond.exact_evaluations == len(np.unique(idx))
+    checked = set()
     for j, i in enumerate(idx):
-        for l in (1, 4, 9, 13, 16):
-            if cond.store.status[i][0, l] != EvalStatus.OPTIMAL:
-                continue
-            r = evaluator.solve_one(sticking_run.task, cond.candidates.q[i], int(cond.scene_index[i]),
-                                    0, cond.specs[l])
-            np.testing.assert_allclose(G[j, 0, l], Y[j].T @ r["dreserve_dq"], rtol=2e-4,
-                                       atol=2e-4 * (1 + np.abs(G[j, 0, l]).max()))
-            checked += 1
-    assert checked >= 8
+        for p in range(cond.P):
+            for l in range(1, cond.L):
+                if cond.store.status[i][p, l] != EvalStatus.OPTIMAL:
+                    assert np.all(G[j, p, l] == 0.0)
+                    continue
+                r = evaluator.solve_one(run.task, cond.candidates.q[i], int(cond.scene_index[i]),
+                                        p, cond.specs[l])
+                np.testing.assert_allclose(G[j, p, l], Y[j].T @ r["dreserve_dq"], rtol=2e-4,
+                                           atol=2e-4 * (1 + np.abs(G[j, p, l]).max()))
+                checked.add(cond.specs[l].kind)
+    kinds = {LpKind.WRENCH, LpKind.REACH} | ({LpKind.MOBILITY} if mode == "walking" else set())
+    assert kinds <= checked
 
 
 def test_batch_gradient_predicts_re_solves_to_first_order(anchors, sticking_run, evaluator, rng):

@@ -60,6 +60,22 @@ double lagrangian(const lp::LpProblem& P, const Eigen::VectorXd& x, const Eigen:
   return L;
 }
 
+/// The same Lagrangian for an LP that shares P's rows and differs only in its t column (the
+/// last), given as a_t: the t column of P is replaced by a_t.
+double lagrangian_with_t(const lp::LpProblem& P, const Eigen::VectorXd& a_t,
+                         const Eigen::VectorXd& x, const Eigen::VectorXd& y) {
+  const int t = P.num_col() - 1;
+  double L = P.c.dot(x);
+  for (int r = 0; r < P.num_row(); ++r) {
+    const double yr = y[r];
+    if (yr == 0.0) continue;
+    const double bound = yr > 0 ? P.row_lo[r] : P.row_hi[r];
+    const double ax = P.A.row(r).head(t).dot(x.head(t)) + a_t[r] * x[t];
+    L -= yr * (ax - bound);
+  }
+  return L;
+}
+
 }  // namespace
 
 Evaluator::Evaluator(const std::string& urdf_path, const LpLimits& limits)
@@ -281,6 +297,9 @@ Evaluator::GradientResult Evaluator::gradients(
   bool any_trot = false;
   for (unsigned s : req.phases) any_trot = any_trot || popcount4(s) < 4;
 
+  // LPs of one phase and shape (wrench, reach) share their assembled rows except the t
+  // column, so at each perturbed q one build per (phase, shape) serves them all: the others'
+  // t columns come from t_column (RowSource). Mobility LPs are built one by one.
   struct GradState {
     GradState(const pinocchio::Model& m, const LpLimits& l) : wb(m, l) {}
     WholeBodyLp wb;
@@ -293,21 +312,42 @@ Evaluator::GradientResult Evaluator::gradients(
     const Eigen::VectorXd q = req.q.row(i).transpose();
     const SupportData& sup = req.supports[i];
     std::vector<Item>& items = items_of[i];
-    lp::LpProblem prob;
-    Eigen::VectorXd dq(nv), qp(model_.nq);
-    std::vector<double> Lp(items.size());
+    const size_t n_items = items.size();
+    // Lead of each item: the first earlier item of the same phase and shape (wrench, reach)
+    // with the same frozen row set.
+    std::vector<int> lead(n_items, -1);
+    for (size_t j = 0; j < n_items; ++j) {
+      const LpShape sh = specs[items[j].l].shape();
+      if (sh == LpShape::kMobility) continue;
+      for (size_t a = 0; a < j; ++a)
+        if (lead[a] < 0 && items[a].p == items[j].p && specs[items[a].l].shape() == sh &&
+            items[a].mask.position_rows == items[j].mask.position_rows) {
+          lead[j] = static_cast<int>(a);
+          break;
+        }
+    }
+    std::vector<lp::LpProblem> prob(n_items);
+    std::vector<RowSource> rows(n_items);
+    Eigen::VectorXd dq(nv), qp(model_.nq), a_t;
+    std::vector<double> Lp(n_items);
     for (int k = 0; k < n_theta; ++k) {
       for (int a = 0; a < nv; ++a) dq[a] = Y(i, a * n_theta + k);
       const double scale = std::max(1.0, dq.norm());
       const double hk = h / scale;
       pinocchio::integrate(model_, q, hk * dq, qp);
       wb.prepare(qp, sup.robot_point, any_trot, kin);
-      for (size_t j = 0; j < items.size(); ++j) {
+      for (size_t j = 0; j < n_items; ++j) {
         auto& it = items[j];
-        wb.build(kin, req.task, sup, it.stance, it.trot, specs[it.l], it.mask, prob);
-        Lp[j] = lagrangian(prob, it.x, it.y);
+        if (lead[j] < 0) {
+          wb.build(kin, req.task, sup, it.stance, it.trot, specs[it.l], it.mask, prob[j], &rows[j]);
+          Lp[j] = lagrangian(prob[j], it.x, it.y);
+        } else {
+          const int a = lead[j];
+          wb.t_column(kin, req.task, specs[it.l], rows[a], a_t);
+          Lp[j] = lagrangian_with_t(prob[a], a_t, it.x, it.y);
+        }
       }
-      for (size_t j = 0; j < items.size(); ++j) {
+      for (size_t j = 0; j < n_items; ++j) {
         const auto& it = items[j];
         const size_t g = ((static_cast<size_t>(i) * P + it.p) * L + it.l) * n_theta + k;
         out.grad[g] = -(Lp[j] - it.L0) / hk;

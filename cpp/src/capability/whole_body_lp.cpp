@@ -55,6 +55,20 @@ void tangent_pair(const Eigen::Vector3d& n, Eigen::Vector3d& t1, Eigen::Vector3d
   t2 = n.cross(t1);
 }
 
+/// Direction of the wrench added per unit t in a wrench LP [N, N·m per N scaled]:
+/// T_ℓ^{-1}(±e_j) = ±R_Tᵀ e_j (force) or ±ℓ_w R_Tᵀ e_j (moment), world-aligned.
+Eigen::Matrix<double, 6, 1> wrench_direction(const TaskData& task, const LpSpec& spec) {
+  Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
+  if (spec.axis < 3) d.head<3>() = spec.sign * task.R_T.row(spec.axis).transpose();
+  else d.tail<3>() = spec.sign * task.ell_w_m * task.R_T.row(spec.axis - 3).transpose();
+  return d;
+}
+
+/// Direction of the end-effector displacement per unit t in a reach LP (world, per m).
+Eigen::Vector3d reach_direction(const TaskData& task, const LpSpec& spec) {
+  return spec.sign * task.R_T.row(spec.axis).transpose();
+}
+
 }  // namespace
 
 std::vector<LpSpec> lp_set(bool walking) {
@@ -142,7 +156,8 @@ double WholeBodyLp::t_max(const TaskData& task, const LpSpec& spec) const {
 
 AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
                                   const SupportData& support, unsigned stance, bool trot,
-                                  const LpSpec& spec, RowMask& mask, lp::LpProblem& out) const {
+                                  const LpSpec& spec, RowMask& mask, lp::LpProblem& out,
+                                  RowSource* rows) const {
   const int nv = nv_, na = nv_ - 6;
   const LpShape shape = spec.shape();
   const bool reach = shape == LpShape::kReach;
@@ -286,11 +301,10 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
   Eigen::Matrix<double, 6, 1> d_w = Eigen::Matrix<double, 6, 1>::Zero();
   Eigen::Vector3d d_reach = Eigen::Vector3d::Zero();
   if (spec.kind == LpKind::kWrench) {
-    if (spec.axis < 3) d_w.head<3>() = spec.sign * task.R_T.row(spec.axis).transpose();
-    else d_w.tail<3>() = spec.sign * task.ell_w_m * task.R_T.row(spec.axis - 3).transpose();
+    d_w = wrench_direction(task, spec);
     G.col(t_col) = kin.J_ee.transpose() * d_w;
   } else if (spec.kind == LpKind::kReach) {
-    d_reach = spec.sign * task.R_T.row(spec.axis).transpose();
+    d_reach = reach_direction(task, spec);
   } else if (spec.kind == LpKind::kMobility) {
     Q.col(t_col) = qdt;
   }
@@ -341,6 +355,16 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
   out.A.setZero(m, n);
   out.row_lo.resize(m);
   out.row_hi.resize(m);
+  if (rows) {
+    rows->g_row.assign(m, -1);
+    rows->g_coef.assign(m, 0.0);
+    rows->reach_axis.assign(m, -1);
+  }
+  auto source = [&](int row, int g_row, double g_coef) {
+    if (!rows) return;
+    rows->g_row[row] = g_row;
+    rows->g_coef[row] = g_coef;
+  };
   int r = 0;
   // Base rows of the dynamics: G_b x = g_b − (J_eᵀ w_d)_b.
   // A tiny generic perturbation of their right-hand side (Charnes' anti-degeneracy device):
@@ -348,6 +372,7 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
   // with every such force component at its bound — a structurally degenerate vertex.
   for (int b = 0; b < 6; ++b, ++r) {
     out.A.row(r) = G.row(b);
+    source(r, b, 1.0);
     const double delta = generic_slack(limits_.rhs_perturbation_N, b);
     out.row_lo[r] = out.row_hi[r] = kin.g[b] - tau_task[b] + delta;
   }
@@ -374,6 +399,7 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
         out.A(r, arm_col + 7 + j) = -kin.J_ee(a, arm_v_[j]);
       }
       out.A(r, t_col) = -d_reach[a] / task.tau_s;
+      if (rows) rows->reach_axis[r] = a;
       out.row_lo[r] = out.row_hi[r] = rhs[a];
     }
   }
@@ -409,10 +435,12 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
       if (cap < 0.0) return AssemblyStatus::kInfeasibleAtAssembly;
       // +u: −G_j x ≤ cap − u0;  −u: G_j x ≤ cap + u0
       out.A.row(r) = -Gj;
+      source(r, 6 + k, -1.0);
       out.row_lo[r] = -kInf;
       out.row_hi[r] = cap - u0[k] + env_slack();
       ++r;
       out.A.row(r) = Gj;
+      source(r, 6 + k, 1.0);
       out.row_lo[r] = -kInf;
       out.row_hi[r] = cap + u0[k] + env_slack();
       ++r;
@@ -423,6 +451,7 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
       for (int s1 : {1, -1})
         for (int s2 : {1, -1}) {
           out.A.row(r) = -s1 * Gj + s2 * cgain * Q.row(k);
+          source(r, 6 + k, -s1);
           out.row_lo[r] = -kInf;
           out.row_hi[r] = u_max_[k] - s1 * u0[k] - s2 * cgain * qd0[k] + env_slack();
           ++r;
@@ -439,6 +468,25 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
   if (r != m) throw std::logic_error("WholeBodyLp::build: row count mismatch");
   mask.frozen = true;
   return AssemblyStatus::kOk;
+}
+
+void WholeBodyLp::t_column(const Kinematics& kin, const TaskData& task, const LpSpec& spec,
+                           const RowSource& rows, Eigen::VectorXd& a_t) const {
+  const int m = static_cast<int>(rows.g_row.size());
+  a_t.setZero(m);
+  if (spec.kind == LpKind::kWrench) {
+    // G's t column is J_eᵀ d_w; the joint-rate part of the t column is zero (Q's t column is
+    // set only in mobility LPs), so every row reads it through its G source alone.
+    const Eigen::VectorXd g_t = kin.J_ee.transpose() * wrench_direction(task, spec);
+    for (int r = 0; r < m; ++r)
+      if (rows.g_row[r] >= 0) a_t[r] = rows.g_coef[r] * g_t[rows.g_row[r]];
+  } else if (spec.kind == LpKind::kReach) {
+    const Eigen::Vector3d d = reach_direction(task, spec);
+    for (int r = 0; r < m; ++r)
+      if (rows.reach_axis[r] >= 0) a_t[r] = -d[rows.reach_axis[r]] / task.tau_s;
+  } else {
+    throw std::invalid_argument("t_column: only wrench and reach LPs share their rows");
+  }
 }
 
 }  // namespace ctcs::capability

@@ -88,6 +88,8 @@ class Evaluator {
   /// assembled data, row set frozen at q). Y: (N, nv·nθ) row-major per candidate (nv, nθ).
   /// Returns (N, P, L, nθ); entries of non-optimal LPs (incl. capped: t at its cap does not
   /// move to first order) are 0. The exact values/statuses are recomputed and returned too.
+  /// At each perturbed q one LP per phase and shape is assembled for the wrench and reach LPs
+  /// (they differ only in their t column, WholeBodyLp::t_column); mobility LPs one by one.
   struct GradientResult {
     BatchResult exact;
     std::vector<double> grad;  ///< (N, P, L, nθ)

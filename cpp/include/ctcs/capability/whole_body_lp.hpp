@@ -106,6 +106,17 @@ struct RowMask {
   bool frozen = false;
 };
 
+/// Where each row of an assembled LP takes its coefficients from (build fills it on request):
+/// row r is g_coef[r]·G.row(g_row[r]) + (the joint-rate part, not recorded) + (reach rows) the
+/// end-effector row of axis reach_axis[r]. G (nv, n) is the generalized force per unit of each
+/// column. LPs of one shape and stance differ only in their t column, so this is what
+/// t_column needs to give another wrench or reach LP's t column without a new build.
+struct RowSource {
+  std::vector<int> g_row;       ///< row of G read by row r, or −1
+  std::vector<double> g_coef;   ///< its coefficient
+  std::vector<int> reach_axis;  ///< end-effector velocity axis of row r (reach LPs), or −1
+};
+
 /// Status of an assembled LP: kOk, or infeasible already at assembly (a joint whose required
 /// rate alone breaks its speed–torque envelope or its position horizon).
 enum class AssemblyStatus : std::int8_t { kOk = 0, kInfeasibleAtAssembly = 1 };
@@ -121,9 +132,17 @@ class WholeBodyLp {
 
   /// Assemble one LP. stance: bit i set = foot i (FL, FR, RL, RR) in stance.
   /// trot: base acceleration variables present. mask: position rows (built when not frozen).
+  /// rows (optional): where each row's coefficients come from (for t_column).
   AssemblyStatus build(const Kinematics& kin, const TaskData& task, const SupportData& support,
                        unsigned stance, bool trot, const LpSpec& spec, RowMask& mask,
-                       lp::LpProblem& out) const;
+                       lp::LpProblem& out, RowSource* rows = nullptr) const;
+
+  /// The t column (m,) that build would assemble for a wrench or reach LP `spec`, given the
+  /// row sources of any LP of the same shape and stance built from the same kinematics (only
+  /// the t column differs between them). Throws for T1 and mobility LPs (their t column is
+  /// not of this form: mobility moves the stance legs' rates).
+  void t_column(const Kinematics& kin, const TaskData& task, const LpSpec& spec,
+                const RowSource& rows, Eigen::VectorXd& a_t) const;
 
   /// Cap of t for this LP [N scaled, m, m/s].
   double t_max(const TaskData& task, const LpSpec& spec) const;
