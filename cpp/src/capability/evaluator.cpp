@@ -48,29 +48,19 @@ struct Worker {
 };
 
 /// L = cᵀx − Σ_r y_r (A_r x − b_r), the active bound of row r chosen by the sign of its dual
-/// (y > 0: lower, y < 0: upper): the LP's Lagrangian at a fixed primal–dual pair.
-double lagrangian(const lp::LpProblem& P, const Eigen::VectorXd& x, const Eigen::VectorXd& y) {
-  double L = P.c.dot(x);
-  for (int r = 0; r < P.num_row(); ++r) {
-    const double yr = y[r];
-    if (yr == 0.0) continue;
-    const double bound = yr > 0 ? P.row_lo[r] : P.row_hi[r];
-    L -= yr * (P.A.row(r).dot(x) - bound);
-  }
-  return L;
-}
-
-/// The same Lagrangian for an LP that shares P's rows and differs only in its t column (the
-/// last), given as a_t: the t column of P is replaced by a_t.
-double lagrangian_with_t(const lp::LpProblem& P, const Eigen::VectorXd& a_t,
-                         const Eigen::VectorXd& x, const Eigen::VectorXd& y) {
+/// (y > 0: lower, y < 0: upper): the LP's Lagrangian at a fixed primal–dual pair. With a_t,
+/// the Lagrangian of an LP that shares P's rows and differs only in its t column (the last
+/// column), which is a_t instead of P's.
+double lagrangian(const lp::LpProblem& P, const Eigen::VectorXd& x, const Eigen::VectorXd& y,
+                  const Eigen::VectorXd* a_t = nullptr) {
   const int t = P.num_col() - 1;
   double L = P.c.dot(x);
   for (int r = 0; r < P.num_row(); ++r) {
     const double yr = y[r];
     if (yr == 0.0) continue;
     const double bound = yr > 0 ? P.row_lo[r] : P.row_hi[r];
-    const double ax = P.A.row(r).head(t).dot(x.head(t)) + a_t[r] * x[t];
+    const double ax = a_t ? P.A.row(r).head(t).dot(x.head(t)) + (*a_t)[r] * x[t]
+                          : P.A.row(r).dot(x);
     L -= yr * (ax - bound);
   }
   return L;
@@ -344,7 +334,7 @@ Evaluator::GradientResult Evaluator::gradients(
         } else {
           const int a = lead[j];
           wb.t_column(kin, req.task, specs[it.l], rows[a], a_t);
-          Lp[j] = lagrangian_with_t(prob[a], a_t, it.x, it.y);
+          Lp[j] = lagrangian(prob[a], it.x, it.y, &a_t);
         }
       }
       for (size_t j = 0; j < n_items; ++j) {
