@@ -169,8 +169,7 @@ class Ctcs:
             G = c.gradients(trial, Y)
             self.stats.counts["anchor_trials"] += len(trial)
             still: list[int] = []
-            for j, (k, i) in enumerate(zip(pending, trial)):
-                i = int(i)
+            for j, (k, i) in enumerate(zip(pending, trial.tolist())):
                 if self._passes_r1_r2(i):
                     groups[k].anchor = Anchor(i, c.candidates.theta[i].copy(),
                                               c.store.status[i].copy(), c.store.value[i].copy(), G[j])
