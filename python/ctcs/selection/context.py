@@ -105,14 +105,19 @@ class Condition:
             e = self.evaluator.evaluate(self.eval_task, self.candidates.q[todo],
                                         self.scene_index[todo], ground_only=self.ground_only,
                                         phases=self.phases)
-            self.store.status[todo] = e.status
-            self.store.value[todo] = e.value
-            self.store.margin[todo] = e.margin
-            self.store.have[todo] = True
+            self._record(todo, e.status, e.value, e.margin)
             self.lp_solves += e.lp_solves
-            self.exact_evaluations += len(todo)
             self.exact_seconds += time.perf_counter() - t0
         return idx
+
+    def _record(self, idx: np.ndarray, status: np.ndarray, value: np.ndarray,
+                margin: np.ndarray) -> None:
+        """Store the exact results of candidates idx (distinct, not yet stored) and count them."""
+        self.store.status[idx] = status
+        self.store.value[idx] = value
+        self.store.margin[idx] = margin
+        self.store.have[idx] = True
+        self.exact_evaluations += len(idx)
 
     def gradients(self, idx: np.ndarray, Y: np.ndarray) -> np.ndarray:
         """d(reserve)/dθ (len(idx), P, L, nθ) at candidates idx (Y: their D_θq, (n, nv, nθ)).
@@ -133,17 +138,10 @@ class Condition:
                                  t.R_T, t.ell_w_m, t.tau_s, phase_masks(t, self.phases),
                                  np.ascontiguousarray(Y), threads=ev.threads)
         self.lp_solves += int(out["lp_solves"])
-        first = np.zeros(len(idx), dtype=bool)
-        first[np.unique(idx, return_index=True)[1]] = True
-        rec = first & ~self.store.have[idx]
         self.exact_seconds += time.perf_counter() - t0
-        if rec.any():
-            j = idx[rec]
-            self.store.status[j] = out["status"][rec]
-            self.store.value[j] = out["value"][rec]
-            self.store.margin[j] = out["margin"][rec]
-            self.store.have[j] = True
-            self.exact_evaluations += int(rec.sum())
+        first = np.unique(idx, return_index=True)[1]     # positions of distinct candidates
+        new = first[~self.store.have[idx[first]]]
+        self._record(idx[new], out["status"][new], out["value"][new], out["margin"][new])
         return out["grad"]
 
     # --------------------------------------------------------------------- capabilities

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -306,7 +307,8 @@ class Ctcs:
         return exact[np.argsort(-J, kind="stable")]
 
     def _still_predicted(self, groups: list[Group],
-                         feats: dict[int, tuple[np.ndarray, np.ndarray]]):
+                         feats: dict[int, tuple[np.ndarray, np.ndarray]]
+                         ) -> Iterator[tuple[np.ndarray, list[tuple[int, Group]], np.ndarray]]:
         """Per surface with at least two valid anchors: (todo, mine, D) — the members not yet
         exact, that surface's (group id, group) with an anchor, and the metric distances
         (n_todo, A) from each member to each of those anchors."""
