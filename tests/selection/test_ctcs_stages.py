@@ -19,10 +19,11 @@ def _cfg(evaluator, **kw):
 
 def _surface_groups(algo, cond, diameter):
     d1 = cond.d1
-    groups = []
+    sets = []
     for s in np.unique(cond.scene_index[d1]):
         idx = d1[cond.scene_index[d1] == s]
-        groups += algo._make_groups(int(s), idx, algo._features(idx), diameter, 0)
+        sets.append((int(s), idx, algo._features(idx)))
+    groups = algo._make_groups(sets, diameter, 0)
     return [g for g in groups if len(g.members) >= 3]
 
 

@@ -5,11 +5,27 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial.distance import cdist
+from scipy.cluster.hierarchy import fcluster, linkage
+from scipy.spatial.distance import cdist, pdist
 
+from ctcs import _core
 from ctcs.selection.ctcs import Ctcs
-from ctcs.selection.grouping import (complete_linkage_groups, dmax_order, features,
-                                     pairwise_distances, theta_weights)
+from ctcs.selection.grouping import (complete_linkage_groups, complete_linkage_groups_many,
+                                     dmax_order, features, pairwise_distances, theta_weights)
+
+
+def same_partition(groups: list[np.ndarray], labels: np.ndarray) -> bool:
+    """groups (index arrays) and labels describe the same partition of range(len(labels))."""
+    mine = np.empty(len(labels), dtype=int)
+    for k, g in enumerate(groups):
+        mine[g] = k
+    pairs = set(zip(mine.tolist(), np.asarray(labels).tolist()))
+    return len(pairs) == len(groups) == len(set(np.asarray(labels).tolist()))
+
+
+def scipy_labels(X: np.ndarray, diameter: float) -> np.ndarray:
+    """The reference path: scipy's complete linkage, cut at the diameter."""
+    return fcluster(linkage(pdist(X), method="complete"), t=diameter, criterion="distance")
 
 
 @pytest.mark.parametrize("diameter", [0.3, 1.0, 2.5])
@@ -25,6 +41,61 @@ def test_groups_partition_and_respect_the_diameter(rng, diameter):
     if len(groups) > 1:
         merged = [cdist(X[a], X[b]).max() for i, a in enumerate(groups) for b in groups[i + 1:]]
         assert min(merged) > diameter
+
+
+@pytest.mark.parametrize("n, k, diameter", [(2, 3, 0.5), (60, 2, 0.8), (400, 6, 1.5),
+                                             (700, 37, 4.0), (1500, 5, 2.0), (900, 70, 6.0)])
+def test_groups_equal_scipys_complete_linkage(rng, n, k, diameter):
+    # 1500 points exercise the in-place compaction of the matrix (every halving below n);
+    # 70 coordinates exercise the distance tiles' coordinate chunks (64 at a time).
+    X = rng.normal(size=(n, k)) * rng.uniform(0.2, 1.0, size=k)
+    assert same_partition(complete_linkage_groups(X, diameter), scipy_labels(X, diameter))
+
+
+def test_groups_equal_scipy_on_clustered_points(rng):
+    # well-separated blobs: whole blobs merge below the cut, no two blobs merge
+    centres = rng.normal(size=(12, 4)) * 20.0
+    X = np.repeat(centres, 40, axis=0) + rng.normal(size=(480, 4)) * 0.3
+    groups = complete_linkage_groups(X, 5.0)
+    assert len(groups) == 12 and all(len(g) == 40 for g in groups)
+    assert same_partition(groups, scipy_labels(X, 5.0))
+
+
+def test_many_sets_equal_one_at_a_time(rng):
+    Xs = [rng.normal(size=(n, 5)) for n in (300, 0, 1, 50, 800)]
+    many = complete_linkage_groups_many(Xs, 1.7, threads=2)
+    assert [len(m) for m in many][1:3] == [0, 1]
+    for X, groups in zip(Xs, many):
+        one = complete_linkage_groups(X, 1.7)
+        assert len(groups) == len(one)
+        assert all(np.array_equal(a, b) for a, b in zip(groups, one))
+
+
+def test_edge_cases_and_bad_input(rng):
+    assert complete_linkage_groups(np.zeros((0, 3)), 1.0) == []
+    np.testing.assert_array_equal(complete_linkage_groups(np.ones((1, 3)), 1.0)[0], [0])
+    # identical points (all distances 0, ties everywhere) form one group at any cut ≥ 0
+    assert len(complete_linkage_groups(np.ones((50, 3)), 0.0)) == 1
+    # a cut of 0 keeps distinct points apart
+    assert len(complete_linkage_groups(rng.normal(size=(30, 2)), 0.0)) == 30
+    cut = _core.grouping.complete_linkage_cut
+    X = rng.normal(size=(10, 3))
+    for bad in (np.nan, np.inf, -np.inf):
+        Y = X.copy()
+        Y[4, 1] = bad
+        with pytest.raises(ValueError, match="row 4 has NaN or inf"):
+            cut(Y, 1.0)
+    with pytest.raises(ValueError, match="too large"):
+        cut(X * 1e151, 1.0)
+    for d in (-1.0, np.nan, np.inf):
+        with pytest.raises(ValueError, match="max_diameter"):
+            cut(X, d)
+    with pytest.raises(ValueError, match=r"shape \(n, k\)"):
+        cut(X[0], 1.0)
+    with pytest.raises(ValueError, match="threads"):
+        _core.grouping.complete_linkage_cut_many([X], 1.0, 0)
+    with pytest.raises(ValueError, match=r"Xs\[1\]"):
+        _core.grouping.complete_linkage_cut_many([X, X[0]], 1.0, 1)
 
 
 def test_metric_is_the_weighted_distance(rng):
@@ -56,7 +127,7 @@ def test_real_groups_respect_the_diameter(sticking_run, evaluator):
     for s in np.unique(cond.scene_index[d1]):
         idx = d1[cond.scene_index[d1] == s]
         X = algo._features(idx)
-        for g in algo._make_groups(int(s), idx, X, 1.0, 0):
+        for g in algo._make_groups([(int(s), idx, X)], 1.0, 0):
             pos = np.searchsorted(idx, g.members)
             assert cdist(X[pos], X[pos]).max() <= 1.0 + 1e-12
             assert np.all(cond.scene_index[g.members] == s)  # per surface

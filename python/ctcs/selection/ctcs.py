@@ -19,7 +19,7 @@ from ctcs.candidates import CandidateRealizer
 from ctcs.capability.evaluator import EvalStatus, LpKind
 from ctcs.config import CtcsConfig
 from ctcs.selection.context import Condition
-from ctcs.selection.grouping import complete_linkage_groups, dmax_order, features
+from ctcs.selection.grouping import complete_linkage_groups_many, dmax_order, features
 
 log = logging.getLogger(__name__)
 
@@ -131,7 +131,9 @@ class Ctcs:
     def _predict(self, anchor: Anchor, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Predicted (status, value) (n, P, L) of candidates idx from an anchor."""
         dth = self.cond.candidates.theta[idx] - anchor.theta  # (n, 19)
-        val = anchor.value[None] + np.einsum("plk,nk->npl", anchor.grad, dth)
+        P, L, K = anchor.grad.shape
+        # V_a + ∇_θV·Δθ for every (phase, LP): one (n, 19) x (19, P·L) product
+        val = anchor.value[None] + (dth @ anchor.grad.reshape(P * L, K).T).reshape(-1, P, L)
         val = np.clip(val, 0.0, self.cond.t_max[None, None, :])
         capped = anchor.status == EvalStatus.CAPPED
         val = np.where(capped[None], anchor.value[None], val)
@@ -144,12 +146,17 @@ class Ctcs:
         return self.cond.capabilities_of(st, val)[:, self.cap_cols]
 
     # ------------------------------------------------------------------ stages
-    def _make_groups(self, surface: int, idx: np.ndarray, X: np.ndarray, diameter: float,
+    def _make_groups(self, sets: list[tuple[int, np.ndarray, np.ndarray]], diameter: float,
                      level: int) -> list[Group]:
-        if not self.group or len(idx) == 0:
-            return [Group(surface, idx, X, diameter, level=level)] if len(idx) else []
-        return [Group(surface, idx[g], X[g], diameter, level=level)
-                for g in complete_linkage_groups(X, diameter)]
+        """Groups of each (surface, member indices, features) set, the sets clustered in one
+        batch on the evaluator's threads."""
+        sets = [(s, idx, X) for s, idx, X in sets if len(idx)]
+        if not self.group:
+            return [Group(s, idx, X, diameter, level=level) for s, idx, X in sets]
+        parts = complete_linkage_groups_many([X for _, _, X in sets], diameter,
+                                             self.cond.evaluator.threads)
+        return [Group(s, idx[g], X[g], diameter, level=level)
+                for (s, idx, X), groups in zip(sets, parts) for g in groups]
 
     def _find_anchors(self, groups: list[Group]) -> None:
         """Rounds: evaluate the next member (ascending d_max) of every group without an anchor,
@@ -226,13 +233,12 @@ class Ctcs:
         c, cfg = self.cond, self.cfg
         d1 = c.d1
         t0 = time.perf_counter()
-        groups: list[Group] = []
         feats: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for s in np.unique(c.scene_index[d1]):
             idx = d1[c.scene_index[d1] == s]
-            X = self._features(idx)
-            feats[int(s)] = (idx, X)
-            groups += self._make_groups(int(s), idx, X, cfg.delta_grp, 0)
+            feats[int(s)] = (idx, self._features(idx))
+        groups = self._make_groups([(s, idx, X) for s, (idx, X) in feats.items()],
+                                   cfg.delta_grp, 0)
         self.stats.counts["groups"] = len(groups)
         self.stats.timings_s["grouping"] = time.perf_counter() - t0
 
@@ -244,13 +250,11 @@ class Ctcs:
         final: list[Group] = []
         if self.validate and self.group:
             passed = self._probe(groups)
-            subs: list[Group] = []
-            for g, ok in zip(groups, passed):
-                if ok:
-                    final.append(g)
-                    continue
-                self.stats.counts["regroups"] += 1
-                subs += self._make_groups(g.surface, g.members, g.X, 0.5 * cfg.delta_grp, 1)
+            failed = [g for g, ok in zip(groups, passed) if not ok]
+            final += [g for g, ok in zip(groups, passed) if ok]
+            self.stats.counts["regroups"] += len(failed)
+            subs = self._make_groups([(g.surface, g.members, g.X) for g in failed],
+                                     0.5 * cfg.delta_grp, 1)
             self.stats.counts["groups"] += len(subs)
             self._find_anchors(subs)
             for sg, ok in zip(subs, self._probe(subs)):

@@ -6,10 +6,11 @@ distance between feature vectors [√W_θ ⊙ θ, √w_J vec(J_c)].
 
 from __future__ import annotations
 
-import numpy as np
-from scipy.cluster.hierarchy import fcluster, linkage
-from scipy.spatial.distance import pdist
+from collections.abc import Sequence
 
+import numpy as np
+
+from ctcs import _core
 from ctcs.candidates import THETA_SIZE
 
 #: θ blocks and their W_θ key: arm (7), base offsets (2), roll/pitch (2), footholds (8).
@@ -35,19 +36,36 @@ def features(theta: np.ndarray, J_c: np.ndarray, W_theta: dict[str, float], w_J:
     return np.hstack([th, jc[:, keep]])
 
 
-def complete_linkage_groups(X: np.ndarray, max_diameter: float) -> list[np.ndarray]:
-    """Complete-linkage clustering cut so that every group's diameter (largest pairwise d)
-    is ≤ max_diameter. Returns index arrays into X, largest groups first."""
-    n = len(X)
-    if n == 0:
+def _groups_of(labels: np.ndarray) -> list[np.ndarray]:
+    """Index arrays of the flat clusters, largest first (ties: the smallest member first)."""
+    labels = np.asarray(labels)
+    if len(labels) == 0:
         return []
-    if n == 1:
-        return [np.array([0])]
-    Z = linkage(pdist(X), method="complete")
-    labels = fcluster(Z, t=max_diameter, criterion="distance")
-    groups = [np.flatnonzero(labels == k) for k in np.unique(labels)]
+    order = np.argsort(labels, kind="stable")
+    bounds = np.flatnonzero(np.diff(labels[order])) + 1
+    groups = np.split(order, bounds)
     groups.sort(key=len, reverse=True)
     return groups
+
+
+def complete_linkage_groups(X: np.ndarray, max_diameter: float) -> list[np.ndarray]:
+    """Complete-linkage clustering of the rows of X (n, k) cut so that every group's diameter
+    (largest pairwise Euclidean distance) is ≤ max_diameter (same units as X). Returns index
+    arrays into X, largest groups first.
+
+    Exact: the flat clusters of scipy's ``fcluster(linkage(pdist(X), "complete"),
+    max_diameter, "distance")``, computed in C++ (``ctcs._core.grouping``, docs/selection.md)."""
+    return _groups_of(_core.grouping.complete_linkage_cut(np.asarray(X, dtype=float),
+                                                          float(max_diameter)))
+
+
+def complete_linkage_groups_many(Xs: Sequence[np.ndarray], max_diameter: float,
+                                 threads: int) -> list[list[np.ndarray]]:
+    """:func:`complete_linkage_groups` of independent point sets (e.g. one per surface), on up
+    to ``threads`` threads without the GIL."""
+    labels = _core.grouping.complete_linkage_cut_many(
+        [np.asarray(X, dtype=float) for X in Xs], float(max_diameter), int(threads))
+    return [_groups_of(lab) for lab in labels]
 
 
 def pairwise_distances(X: np.ndarray) -> np.ndarray:
