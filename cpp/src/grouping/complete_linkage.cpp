@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <limits>
 #include <memory>
 #include <new>
@@ -53,42 +54,60 @@ std::unique_ptr<double[], FreeDeleter> allocate_matrix(int n) {
 #define CTCS_VECTOR_CLONES
 #endif
 
+/// Eight doubles as one GCC vector: one zmm register in the AVX-512 clone, two ymm or four
+/// xmm in the others. Named accumulators of this type stay in registers (an array of
+/// doubles indexed in loops did not: GCC kept it on the stack, one store per FMA).
+typedef double V8 __attribute__((vector_size(64)));
+
+/// v = p[0..8) (by reference: a V8 return value would change the ABI between the clones).
+__attribute__((always_inline)) inline void load8(V8& v, const double* p) {
+  std::memcpy(&v, p, sizeof v);
+}
+
 /// D (n x n, row-major) of Euclidean distances sqrt(Σ_c (x_jc − x_ic)²), +inf on the
 /// diagonal. XT (k, np): the points transposed, zero-padded to np = 8⌈n/8⌉ columns. Each
-/// 8 x 8 tile is accumulated in registers over up to kChunk coordinates at a time (the
-/// coordinates of its 8 rows sit in a fixed-size local array, which is what lets the
-/// compiler keep the tile in registers); more coordinates carry the partial sums in D.
+/// 8 x 8 tile (rows i0.., columns j0..) is accumulated in eight vector registers, one per
+/// row, over up to kChunk coordinates at a time; more coordinates carry partial sums in D.
 CTCS_VECTOR_CLONES
 void distance_tiles(const double* X, const double* XT, int n, int k, int np, double* D) {
   constexpr int kT = 8, kChunk = 64;
+  double xi[kChunk][kT];  // the tile's 8 rows, coordinate-major
+  double out[kT][kT];
   for (int i0 = 0; i0 < n; i0 += kT) {
     const int ni = std::min(kT, n - i0);
     for (int c0 = 0; c0 < std::max(k, 1); c0 += kChunk) {
       const int kc = std::min(kChunk, k - c0);
       const bool first = c0 == 0, last = c0 + kChunk >= k;
-      double xi[kT][kChunk];
-      for (int r = 0; r < kT; ++r)
-        for (int c = 0; c < kc; ++c)
-          xi[r][c] = r < ni ? X[std::size_t(i0 + r) * k + c0 + c] : 0.0;
+      for (int c = 0; c < kc; ++c)
+        for (int r = 0; r < kT; ++r)
+          xi[c][r] = r < ni ? X[std::size_t(i0 + r) * k + c0 + c] : 0.0;
       for (int j0 = 0; j0 < n; j0 += kT) {
         const int nj = std::min(kT, n - j0);
-        double acc[kT][kT] = {};
-        if (!first)
-          for (int r = 0; r < ni; ++r)
-            for (int l = 0; l < nj; ++l) acc[r][l] = D[std::size_t(i0 + r) * n + j0 + l];
+        for (int r = 0; r < kT; ++r)
+          for (int l = 0; l < kT; ++l)
+            out[r][l] = (!first && r < ni && l < nj) ? D[std::size_t(i0 + r) * n + j0 + l] : 0.0;
+        V8 a0, a1, a2, a3, a4, a5, a6, a7, x, d;
+        load8(a0, out[0]), load8(a1, out[1]), load8(a2, out[2]), load8(a3, out[3]);
+        load8(a4, out[4]), load8(a5, out[5]), load8(a6, out[6]), load8(a7, out[7]);
         for (int c = 0; c < kc; ++c) {
-          const double* xc = XT + std::size_t(c0 + c) * np + j0;
-          for (int r = 0; r < kT; ++r) {
-            const double v = xi[r][c];
-            for (int l = 0; l < kT; ++l) {
-              const double d = xc[l] - v;
-              acc[r][l] += d * d;
-            }
-          }
+          load8(x, XT + std::size_t(c0 + c) * np + j0);
+          const double* v = xi[c];
+          d = x - v[0]; a0 += d * d;
+          d = x - v[1]; a1 += d * d;
+          d = x - v[2]; a2 += d * d;
+          d = x - v[3]; a3 += d * d;
+          d = x - v[4]; a4 += d * d;
+          d = x - v[5]; a5 += d * d;
+          d = x - v[6]; a6 += d * d;
+          d = x - v[7]; a7 += d * d;
         }
+        std::memcpy(out[0], &a0, sizeof a0); std::memcpy(out[1], &a1, sizeof a1);
+        std::memcpy(out[2], &a2, sizeof a2); std::memcpy(out[3], &a3, sizeof a3);
+        std::memcpy(out[4], &a4, sizeof a4); std::memcpy(out[5], &a5, sizeof a5);
+        std::memcpy(out[6], &a6, sizeof a6); std::memcpy(out[7], &a7, sizeof a7);
         for (int r = 0; r < ni; ++r)
           for (int l = 0; l < nj; ++l)
-            D[std::size_t(i0 + r) * n + j0 + l] = last ? std::sqrt(acc[r][l]) : acc[r][l];
+            D[std::size_t(i0 + r) * n + j0 + l] = last ? std::sqrt(out[r][l]) : out[r][l];
       }
     }
   }
