@@ -61,6 +61,19 @@ def test_groups_equal_scipy_on_clustered_points(rng):
     assert same_partition(groups, scipy_labels(X, 5.0))
 
 
+def test_float_ties_are_decided_in_double(rng):
+    # the matrix is held in float: neighbours at 1 ± 1e-10 share one float distance, so
+    # every nearest-neighbour decision here goes through the double recomputation
+    x = np.arange(300.0) + rng.uniform(-1e-10, 1e-10, size=300)
+    X = np.column_stack([x, np.zeros(300)])
+    for diameter in (1.5, 3.5, 7.5):
+        assert same_partition(complete_linkage_groups(X, diameter), scipy_labels(X, diameter))
+    # the cut's boundary: fl(1 + 1e-12) == fl(1.0), yet the pair is farther apart than 1
+    pair = np.array([[0.0], [1.0 + 1e-12]])
+    assert len(complete_linkage_groups(pair, 1.0)) == 2
+    assert len(complete_linkage_groups(pair, 1.0 + 2e-12)) == 1
+
+
 def test_many_sets_equal_one_at_a_time(rng):
     Xs = [rng.normal(size=(n, 5)) for n in (300, 0, 1, 50, 800)]
     many = complete_linkage_groups_many(Xs, 1.7, threads=2)

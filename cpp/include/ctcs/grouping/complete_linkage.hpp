@@ -12,7 +12,11 @@
 // max(d(a, k), d(b, k)). A reciprocal pair farther apart than max_diameter is frozen instead
 // of merged: each of the two is then farther than max_diameter from every other cluster, and
 // complete-linkage distances only grow, so neither takes part in another merge below the cut.
-// Time O(n² k + n²), memory n² doubles (200 MB at n = 5000), allocated per call.
+// The matrix is held in float (rounding is monotone and commutes with max, so every decision
+// with a unique float minimum is the double decision; ties in float and the cut's boundary
+// are decided by distances recomputed in double from the points). When half the clusters
+// are gone the matrix is compacted in place. Time O(n² k + n²), memory n² floats (100 MB at
+// n = 5000), allocated per call (per worker in the batch).
 #pragma once
 
 #include <vector>
