@@ -1,14 +1,10 @@
 #include "ctcs/candidates/realizer.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
-#include <exception>
 #include <limits>
-#include <mutex>
 #include <stdexcept>
 #include <string>
-#include <thread>
 #include <utility>
 
 #include <Eigen/Geometry>
@@ -16,6 +12,8 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/multibody/joint/joints.hpp>
+
+#include "ctcs/common/parallel.hpp"
 
 namespace ctcs::candidates {
 
@@ -25,41 +23,6 @@ constexpr double kUnitTol = 1e-9;
 
 void require(bool ok, const std::string& msg) {
   if (!ok) throw std::invalid_argument("Realizer: " + msg);
-}
-
-/// Run f(worker, i) for i in [0, n) on `threads` std::threads (dynamic chunks); the first
-/// exception thrown by a worker is rethrown here.
-template <class F>
-void parallel_for(int n, int threads, F&& f) {
-  threads = std::max(1, std::min(threads, n));
-  if (threads == 1) {
-    for (int i = 0; i < n; ++i) f(0, i);
-    return;
-  }
-  constexpr int kChunk = 16;
-  std::atomic<int> next{0};
-  std::exception_ptr error;
-  std::mutex error_mutex;
-  auto work = [&](int worker) {
-    try {
-      for (;;) {
-        const int begin = next.fetch_add(kChunk);
-        if (begin >= n) break;
-        const int end = std::min(n, begin + kChunk);
-        for (int i = begin; i < end; ++i) f(worker, i);
-      }
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(error_mutex);
-      if (!error) error = std::current_exception();
-      next.store(n);
-    }
-  };
-  std::vector<std::thread> pool;
-  pool.reserve(threads - 1);
-  for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
-  work(0);
-  for (auto& t : pool) t.join();
-  if (error) std::rethrow_exception(error);
 }
 
 Eigen::Matrix3d rot_x(double a) {
@@ -335,7 +298,7 @@ void Realizer::realize_batch(const double* theta, const std::int32_t* surface, i
   ws.reserve(std::max(1, std::min(threads, n)));
   for (int w = 0; w < std::max(1, std::min(threads, n)); ++w) ws.emplace_back(model_);
   std::vector<Eigen::VectorXd> qs(ws.size(), Eigen::VectorXd::Zero(nq));
-  parallel_for(n, threads, [&](int w, int i) {
+  common::parallel_for(n, threads, [&](int w, int i) {
     const ThetaVector th = Eigen::Map<const ThetaVector>(theta + static_cast<long>(i) * kThetaSize);
     RealizationInfo info;
     BasePose pose;
@@ -362,7 +325,7 @@ void Realizer::sensitivity_batch(const double* theta, const std::int32_t* surfac
   for (int w = 0; w < W; ++w) ws.emplace_back(model_);
   std::vector<Eigen::VectorXd> qs(W, Eigen::VectorXd::Zero(nq));
   std::vector<SensitivityMatrix> Ys(W, SensitivityMatrix::Zero(nv, kThetaSize));
-  parallel_for(n, threads, [&](int w, int i) {
+  common::parallel_for(n, threads, [&](int w, int i) {
     const ThetaVector th = Eigen::Map<const ThetaVector>(theta + static_cast<long>(i) * kThetaSize);
     bool solvable = false;
     const Reason r = sensitivity(th, surface[i], ws[w], qs[w], Ys[w], solvable);

@@ -11,6 +11,8 @@
 #include <pinocchio/multibody/joint/joint-free-flyer.hpp>
 #include <pinocchio/parsers/urdf.hpp>
 
+#include "ctcs/common/parallel.hpp"
+
 namespace ctcs::capability {
 
 namespace {
@@ -229,30 +231,6 @@ Eigen::VectorXd Evaluator::dreserve_dq(const Eigen::VectorXd& q, const SupportDa
   return grad;
 }
 
-namespace {
-
-/// Runs body(i, state) for i in [0, N) on up to `threads` threads; each thread owns one
-/// state made by make_state() (scratch that must not be shared).
-template <typename MakeState, typename F>
-void parallel_for(int N, int threads, MakeState&& make_state, F&& body) {
-  std::atomic<int> next{0};
-  auto run = [&]() {
-    auto state = make_state();
-    for (int i = next++; i < N; i = next++) body(i, *state);
-  };
-  const int t = std::max(1, std::min(threads, N));
-  if (t == 1) {
-    run();
-    return;
-  }
-  std::vector<std::thread> pool;
-  for (int k = 0; k < t; ++k) pool.emplace_back(run);
-  for (auto& th : pool) th.join();
-}
-
-
-}  // namespace
-
 Evaluator::GradientResult Evaluator::gradients(
     const BatchRequest& req,
     const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>& Y, int n_theta,
@@ -295,7 +273,8 @@ Evaluator::GradientResult Evaluator::gradients(
     WholeBodyLp wb;
     Kinematics kin;
   };
-  parallel_for(N, req.threads, [&] { return std::make_unique<GradState>(model_, limits_); },
+  common::parallel_for_with_state(
+      N, req.threads, [&] { return std::make_unique<GradState>(model_, limits_); },
                [&](int i, GradState& st) {
     WholeBodyLp& wb = st.wb;
     Kinematics& kin = st.kin;
@@ -354,7 +333,8 @@ std::vector<double> Evaluator::support_jacobians(
   if (q.cols() != model_.nq || static_cast<int>(robot_point.size()) != N)
     throw std::invalid_argument("support_jacobians: q (N, nq) and robot_point (N,)");
   std::vector<double> out(static_cast<size_t>(N) * 3 * nv);
-  parallel_for(N, threads, [&] { return std::make_unique<WholeBodyLp>(model_, limits_); },
+  common::parallel_for_with_state(
+      N, threads, [&] { return std::make_unique<WholeBodyLp>(model_, limits_); },
                [&](int i, WholeBodyLp& wb) {
     Kinematics kin;
     wb.prepare(q.row(i).transpose(), robot_point[i], false, kin);

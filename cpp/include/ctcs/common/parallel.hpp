@@ -48,4 +48,20 @@ void parallel_for(int n, int threads, F&& f, int chunk = 16) {
   if (error) std::rethrow_exception(error);
 }
 
+/// parallel_for with per-thread scratch: body(i, state) for i in [0, n), one item at a time;
+/// each thread makes its own state with make_state() (returning a pointer-like owner, e.g.
+/// std::unique_ptr) on its first item, so scratch is never shared between threads.
+template <class MakeState, class F>
+void parallel_for_with_state(int n, int threads, MakeState&& make_state, F&& body) {
+  threads = std::max(1, std::min(threads, n));
+  std::vector<decltype(make_state())> states(threads);
+  parallel_for(
+      n, threads,
+      [&](int worker, int i) {
+        if (!states[worker]) states[worker] = make_state();
+        body(i, *states[worker]);
+      },
+      /*chunk=*/1);
+}
+
 }  // namespace ctcs::common
