@@ -131,9 +131,9 @@ class Ctcs:
     def _predict(self, anchor: Anchor, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Predicted (status, value) (n, P, L) of candidates idx from an anchor."""
         dth = self.cond.candidates.theta[idx] - anchor.theta  # (n, 19)
-        P, L, K = anchor.grad.shape
-        # V_a + ∇_θV·Δθ for every (phase, LP): one (n, 19) x (19, P·L) product
-        val = anchor.value[None] + (dth @ anchor.grad.reshape(P * L, K).T).reshape(-1, P, L)
+        # einsum, not a BLAS matmul: OpenBLAS would start its own threads here, and beside the
+        # evaluator's threads (or a second bench worker) they spin on the same two cores
+        val = anchor.value[None] + np.einsum("plk,nk->npl", anchor.grad, dth)
         val = np.clip(val, 0.0, self.cond.t_max[None, None, :])
         capped = anchor.status == EvalStatus.CAPPED
         val = np.where(capped[None], anchor.value[None], val)
