@@ -21,10 +21,9 @@ namespace ctcs::grouping {
 
 namespace {
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr float kInfF = std::numeric_limits<float>::infinity();
-/// Rows ahead whose cache line a column write prefetches (the writes are latency-bound:
-/// one line per row of the n x n matrix).
+/// Rows ahead whose cache line a column write prefetches (the column writes bound the run:
+/// one cache line per remaining row per merge).
 constexpr int kPrefetchRows = 24;
 /// Squared norms above this could overflow a distance held as a float (FLT_MAX ≈ 3.4e38).
 constexpr double kMaxSquaredNorm = 1e70;
