@@ -183,10 +183,9 @@ class Chain {
     active_.resize(n_);
     where_.resize(n_);
     point_.resize(n_);
-    parent_.resize(n_);
     next_.assign(n_, -1);
     tail_.resize(n_);
-    for (int i = 0; i < n_; ++i) active_[i] = where_[i] = point_[i] = parent_[i] = tail_[i] = i;
+    for (int i = 0; i < n_; ++i) active_[i] = where_[i] = point_[i] = tail_[i] = i;
     n_active_ = n_;
     chain_.reserve(n_);
   }
@@ -282,7 +281,6 @@ class Chain {
     rw[a] = kInfF;
     retire(b);
     const int pa = point_[a], pb = point_[b];
-    parent_[pb] = pa;
     next_[tail_[pa]] = pb;  // append b's members to a's list
     tail_[pa] = tail_[pb];
     const int pre = std::min(kPrefetchRows, n_active_);
@@ -318,18 +316,19 @@ class Chain {
     w_ = m;
   }
 
-  std::vector<int> labels() {
-    auto find = [&](int x) {
-      while (parent_[x] != x) {
-        parent_[x] = parent_[parent_[x]];
-        x = parent_[x];
-      }
-      return x;
-    };
+  /// Labels from the member lists: each list head (a point no list leads to) is a cluster.
+  std::vector<int> labels() const {
+    std::vector<char> headed(n_, 0);
+    for (int i = 0; i < n_; ++i)
+      if (next_[i] >= 0) headed[next_[i]] = 1;
+    std::vector<int> root_of(n_);
+    for (int r = 0; r < n_; ++r)
+      if (!headed[r])
+        for (int j = r; j >= 0; j = next_[j]) root_of[j] = r;
     std::vector<int> labels(n_), label_of_root(n_, -1);
     int next = 0;
     for (int i = 0; i < n_; ++i) {
-      const int r = find(i);
+      const int r = root_of[i];
       if (label_of_root[r] < 0) label_of_root[r] = next++;
       labels[i] = label_of_root[r];
     }
@@ -345,8 +344,7 @@ class Chain {
   int n_active_ = 0;
   std::vector<float> penalty_;  //!< 0 for an active slot, +inf for a retired one
   std::vector<int> active_, where_;  //!< active slots, and each slot's place in active_
-  std::vector<int> point_;           //!< slot → the point (union-find root) it stands for
-  std::vector<int> parent_;          //!< union-find over points
+  std::vector<int> point_;           //!< slot → the head of its cluster's member list
   std::vector<int> next_, tail_;     //!< member lists: root → ... (next_), root → last member
   std::vector<int> chain_, ties_;
   std::vector<double> exact_;
