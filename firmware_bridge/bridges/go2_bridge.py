@@ -44,7 +44,7 @@ from firmware_bridge.bridges.relay import (
 )
 from firmware_bridge.bridges.watchdog import next_deadline
 from firmware_bridge.codecs.errors import CodecError, CrcMismatch
-from firmware_bridge.codecs.unitree_go import decode_lowcmd, encode_lowcmd
+from firmware_bridge.codecs.unitree_go import check_lowcmd, encode_lowcmd
 from firmware_bridge.transports.zenoh_transport import BytesPublisher, BytesSubscriber
 
 __all__ = ["Go2Bridge", "Go2BridgeConfig"]
@@ -117,7 +117,7 @@ class Go2Bridge:
 
     def _on_cmd(self, payload: bytes) -> None:
         try:
-            decode_lowcmd(payload)   # length, header, SDK CRC
+            check_lowcmd(payload)   # length, header, SDK CRC, finite values
         except CodecError as exc:
             with self._lock:
                 self._count["cmd_bad_crc" if isinstance(exc, CrcMismatch) else "cmd_malformed"] += 1

@@ -41,10 +41,12 @@ import zenoh
 from firmware_bridge.bridges.watchdog import Watchdog
 from firmware_bridge.codecs.errors import CodecError, CrcMismatch, InvalidField
 from firmware_bridge.codecs.unitree_go import (
+    LOWSTATE_LAYOUT,
     LowCmd_,
     LowState_,
-    decode_lowstate,
+    decode_lowstate_values,
     encode_lowcmd,
+    lowstate_value_index,
     make_lowcmd,
 )
 from firmware_bridge.transports.zenoh_transport import BytesPublisher, BytesSubscriber
@@ -145,13 +147,18 @@ class Go2State:
     stamp_s: float
 
 
-def _check_finite(msg: LowState_) -> None:
+#: Positions (in the flat ``LowState_`` values) of what the controller reads: the IMU's
+#: quaternion, gyroscope and accelerometer, and q, dq, tau_est of motors 0..11.
+_READ_BY_CONTROLLER: tuple[int, ...] = tuple(
+    [lowstate_value_index(f"imu_state.{m}") + k
+     for m, n in (("quaternion", 4), ("gyroscope", 3), ("accelerometer", 3)) for k in range(n)]
+    + [lowstate_value_index(f"motor_state[{i}].{m}")
+       for i in range(GO2_NUM_MOTORS) for m in ("q", "dq", "tau_est")])
+
+
+def _check_finite(values: tuple[Any, ...]) -> None:
     """Raise InvalidField if a value the controller reads is NaN or infinite."""
-    imu = msg.imu_state
-    values = [*imu.quaternion, *imu.gyroscope, *imu.accelerometer]
-    for m in msg.motor_state[:GO2_NUM_MOTORS]:
-        values += (m.q, m.dq, m.tau_est)
-    if not all(map(math.isfinite, values)):
+    if not all(map(math.isfinite, map(values.__getitem__, _READ_BY_CONTROLLER))):
         raise InvalidField("LowState_: non-finite IMU or motor 0..11 value")
 
 
@@ -183,6 +190,10 @@ class Go2Link:
         self._clock = clock
         self._lock = threading.Lock()
         self._watchdog = Watchdog(self.config.stale_after_s, clock())
+        # the last accepted state as checked values and stamp; the message is built when
+        # latest() asks (a forwarding bridge never does)
+        self._latest_values: tuple[Any, ...] | None = None
+        self._latest_stamp_s: float | None = None
         self._latest: Go2State | None = None
         self._count: Counter[str] = Counter()
         self._rejected: Counter[str] = Counter()
@@ -210,28 +221,33 @@ class Go2Link:
         """
         now = self._clock() if now_s is None else now_s
         try:
-            msg = decode_lowstate(data)
-            _check_finite(msg)
+            values = decode_lowstate_values(data)
+            _check_finite(values)
         except CodecError as exc:
             with self._lock:
                 self._rejected[type(exc).__name__] += 1
                 self._count["bad_crc" if isinstance(exc, CrcMismatch) else "malformed"] += 1
             return False
         with self._lock:
-            self._latest = Go2State(msg, now)
+            self._latest_values, self._latest_stamp_s, self._latest = values, now, None
             self._count["received"] += 1
         return True
 
     def latest(self) -> Go2State | None:
         """The last accepted state (None before the first one)."""
         with self._lock:
+            if self._latest is None and self._latest_values is not None:
+                assert self._latest_stamp_s is not None
+                self._latest = Go2State(LOWSTATE_LAYOUT.build(self._latest_values),
+                                        self._latest_stamp_s)
             return self._latest
 
     def state_age_s(self, now_s: float | None = None) -> float | None:
         """Age of the last accepted state [s] (None before the first one)."""
         now = self._clock() if now_s is None else now_s
-        latest = self.latest()
-        return None if latest is None else now - latest.stamp_s
+        with self._lock:
+            stamp = self._latest_stamp_s
+        return None if stamp is None else now - stamp
 
     # -- watchdog ------------------------------------------------------------------------
 
@@ -243,7 +259,7 @@ class Go2Link:
 
     def _check(self, now: float) -> bool:
         """Update the watchdog; must hold the lock. True if it is latched."""
-        last = None if self._latest is None else self._latest.stamp_s
+        last = self._latest_stamp_s
         if self._watchdog.update(now, last):
             self._count["stale"] += 1
         return self._watchdog.latched
@@ -272,7 +288,7 @@ class Go2Link:
         """
         now = self._clock() if now_s is None else now_s
         with self._lock:
-            last = None if self._latest is None else self._latest.stamp_s
+            last = self._latest_stamp_s
             return self._watchdog.rearm(now, last)
 
     def _send_damping(self) -> None:

@@ -30,6 +30,7 @@ from firmware_bridge.codecs.errors import InvalidField
 __all__ = [
     "CDR_LE_HEADER",
     "FLOAT32",
+    "FLOAT32_MAX",
     "INT8",
     "INT16",
     "INT32",
@@ -329,16 +330,23 @@ class Layout:
         Raises:
             InvalidField: a value at ``finite_indices`` is NaN or infinite.
         """
-        if self.finite_indices:
-            finite = [values[i] for i in self.finite_indices]
-            if not all(map(math.isfinite, finite)):
-                bad = next(i for i in self.finite_indices if not math.isfinite(values[i]))
-                where = f"{self.root.__name__}: {self._value_path(bad)}"
-                raise InvalidField(f"{where} is {values[bad]}")
+        self.check_finite(values)
         obj, end = _build(self.root, values, 0)
         if end != len(values):
             raise AssertionError(f"{self.root.__name__}: {len(values) - end} values left over")
         return obj
+
+    def check_finite(self, values: tuple[Any, ...]) -> None:
+        """The finiteness check of :meth:`build` alone (for decoders that build no message).
+
+        Raises:
+            InvalidField: a value at ``finite_indices`` is NaN or infinite.
+        """
+        if self.finite_indices:
+            if not all(map(math.isfinite, map(values.__getitem__, self.finite_indices))):
+                bad = next(i for i in self.finite_indices if not math.isfinite(values[i]))
+                where = f"{self.root.__name__}: {self._value_path(bad)}"
+                raise InvalidField(f"{where} is {values[bad]}")
 
     def value_index(self, path: str) -> int:
         """Position of leaf ``path`` (its first element) in the flat value tuple."""
@@ -477,7 +485,8 @@ _INT_RANGES = {
     UINT32: (0, 0xFFFFFFFF),
     INT32: (-0x80000000, 0x7FFFFFFF),
 }
-_F32_MAX = 3.4028234663852886e38
+#: Largest finite float32 [same units as the value checked].
+FLOAT32_MAX = 3.4028234663852886e38
 
 
 def check_int(owner: str, name: str, value: Any, prim: Prim) -> int:
@@ -513,7 +522,7 @@ def check_float(owner: str, name: str, value: Any, finite: bool) -> float:
             v = float(value)
         except (TypeError, ValueError):
             raise InvalidField(f"{owner}.{name}: expected a float, got {value!r}") from None
-    if -_F32_MAX <= v <= _F32_MAX:
+    if -FLOAT32_MAX <= v <= FLOAT32_MAX:
         return v
     if v != v or v in (math.inf, -math.inf):
         if finite:

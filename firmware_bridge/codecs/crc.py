@@ -16,10 +16,14 @@ Cost: a few microseconds for the 202 words of ``LowCmd_`` (see the tests).
 
 from __future__ import annotations
 
+import array
 import zlib
 from collections.abc import Iterable
 
 __all__ = ["crc32_core", "crc32_core_words"]
+
+if array.array("I").itemsize != 4:  # the word swap below needs 32-bit items
+    raise ImportError("firmware_bridge.codecs.crc: array('I') is not 32 bits on this platform")
 
 #: Byte with its 8 bits in reverse order, as a ``bytes.translate`` table.
 _REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
@@ -53,16 +57,13 @@ def crc32_core(data: bytes | bytearray | memoryview, n_words: int | None = None)
         n_words = len(view) // 4
     if n_words < 0 or 4 * n_words > len(view):
         raise ValueError(f"crc32_core: {n_words} words requested, {len(view)} bytes given")
-    n = 4 * n_words
-    src = view[:n]
-    # Word-wise byte swap (little-endian word -> big-endian byte stream) ...
-    swapped = bytearray(n)
-    swapped[0::4] = src[3::4]
-    swapped[1::4] = src[2::4]
-    swapped[2::4] = src[1::4]
-    swapped[3::4] = src[0::4]
+    # Word-wise byte swap (little-endian word -> big-endian byte stream): byteswap reverses
+    # every 4-byte item in memory whatever the host's byte order ...
+    words = array.array("I")
+    words.frombytes(view[: 4 * n_words])
+    words.byteswap()
     # ... then bit-reverse every byte, so zlib's LSB-first walk visits bit 31 first.
-    reflected = zlib.crc32(swapped.translate(_REV8))
+    reflected = zlib.crc32(words.tobytes().translate(_REV8))
     return _bitrev32(reflected ^ 0xFFFFFFFF)
 
 

@@ -33,6 +33,7 @@ from typing import Any, ClassVar
 from firmware_bridge.codecs.cdr import (
     CDR_LE_HEADER,
     FLOAT32,
+    FLOAT32_MAX,
     INT16,
     INT32,
     UINT8,
@@ -72,10 +73,17 @@ __all__ = [
     "LowState_",
     "MotorCmd_",
     "MotorState_",
+    "LowCmdMotors",
+    "check_lowcmd",
     "decode_lowcmd",
+    "decode_lowcmd_motors",
     "decode_lowstate",
+    "decode_lowstate_values",
     "encode_lowcmd",
+    "encode_lowcmd_motors",
     "encode_lowstate",
+    "encode_lowstate_fields",
+    "lowstate_value_index",
     "lowcmd_c_image",
     "lowcmd_crc",
     "lowstate_c_image",
@@ -448,7 +456,9 @@ def _encode(layout: Layout, msg: Any) -> bytes:
     return CDR_LE_HEADER + payload
 
 
-def _decode(layout: Layout, data: bytes | bytearray | memoryview, verify_crc: bool) -> Any:
+def _payload_values(layout: Layout, data: bytes | bytearray | memoryview,
+                    verify_crc: bool) -> tuple[Any, ...]:
+    """The flat value tuple of a CDR sample after the length, header and CRC checks."""
     name = layout.root.__name__
     view = memoryview(data).cast("B")
     if len(view) < 4:
@@ -470,7 +480,11 @@ def _decode(layout: Layout, data: bytes | bytearray | memoryview, verify_crc: bo
         computed = _crc(layout, values)
         if computed != values[-1]:
             raise CrcMismatch(name, values[-1], computed)
-    return layout.build(values)
+    return values
+
+
+def _decode(layout: Layout, data: bytes | bytearray | memoryview, verify_crc: bool) -> Any:
+    return layout.build(_payload_values(layout, data, verify_crc))
 
 
 # --- LowCmd_ API --------------------------------------------------------------------
@@ -486,7 +500,11 @@ def _per_slot(owner: str, name: str, values: Sequence[float] | None) -> list[flo
         return [0.0] * NUM_MOTOR_SLOTS
     if isinstance(values, (str, bytes)):
         raise InvalidField(f"{owner}: {name} must be a sequence of floats")
-    out = [check_float(owner, name, v, True) for v in values]
+    out = list(values)
+    # Python floats within float32 range (the 500 Hz callers pass .tolist() results) are
+    # accepted as they are; anything else takes check_float's per-value path (NaN fails ≥).
+    if not (set(map(type, out)) <= {float} and all(map(FLOAT32_MAX.__ge__, map(abs, out)))):
+        out = [check_float(owner, name, v, True) for v in out]
     if len(out) > NUM_MOTOR_SLOTS:
         raise InvalidField(f"{owner}: {len(out)} {name} values for {NUM_MOTOR_SLOTS} motor slots")
     return out + [0.0] * (NUM_MOTOR_SLOTS - len(out))
@@ -641,3 +659,158 @@ def decode_lowstate(data: bytes | bytearray | memoryview, *, verify_crc: bool = 
     """
     msg: LowState_ = _decode(LOWSTATE_LAYOUT, data, verify_crc)
     return msg
+
+
+# --- 500 Hz paths: the same bytes, no message objects ------------------------------------
+# Building and validating the nested dataclasses costs ~50-70 µs per message in Python, the
+# struct packing and the CRC ~20 µs. A link that only checks and forwards, a firmware that
+# reads the motor slots, a controller or twin that writes the same few fields every 2 ms use
+# these instead; each is tested to agree exactly with the message path above.
+
+
+def _slots(layout: Layout, array: str, member: str) -> slice:
+    """Positions of ``array[i].member`` for the 20 slots in the flat value tuple."""
+    first = layout.value_index(f"{array}[0].{member}")
+    stride = layout.value_index(f"{array}[1].{member}") - first
+    last = layout.value_index(f"{array}[{NUM_MOTOR_SLOTS - 1}].{member}")
+    if last != first + stride * (NUM_MOTOR_SLOTS - 1):
+        raise AssertionError(f"{layout.root.__name__}.{array}: slots are not evenly spaced")
+    return slice(first, last + 1, stride)
+
+
+_MOTOR_CMD_MEMBERS = ("mode", "q", "dq", "tau", "kp", "kd")
+_CMD_SLOTS = {m: _slots(LOWCMD_LAYOUT, "motor_cmd", m) for m in _MOTOR_CMD_MEMBERS}
+_CMD_HEAD = LOWCMD_LAYOUT.value_index("head")
+_CMD_LEVEL_FLAG = LOWCMD_LAYOUT.value_index("level_flag")
+_LOWCMD_TEMPLATE: tuple[Any, ...] = tuple(LOWCMD_LAYOUT.flatten(make_lowcmd()))
+
+
+@dataclass(frozen=True, slots=True)
+class LowCmdMotors:
+    """What a Go2 motor firmware reads of a ``LowCmd_``: head, level flag and the 20 motor
+    slots as tuples (slot order): mode, q [rad], dq [rad/s], tau [N·m], kp [N·m/rad],
+    kd [N·m·s/rad]."""
+
+    head: bytes
+    level_flag: int
+    mode: tuple[int, ...]
+    q: tuple[float, ...]
+    dq: tuple[float, ...]
+    tau: tuple[float, ...]
+    kp: tuple[float, ...]
+    kd: tuple[float, ...]
+
+
+def check_lowcmd(data: bytes | bytearray | memoryview, *, verify_crc: bool = True) -> None:
+    """The checks of :func:`decode_lowcmd` without building the message (a link that forwards
+    the bytes it checked). Raises exactly what :func:`decode_lowcmd` raises."""
+    LOWCMD_LAYOUT.check_finite(_payload_values(LOWCMD_LAYOUT, data, verify_crc))
+
+
+def decode_lowcmd_motors(data: bytes | bytearray | memoryview, *,
+                         verify_crc: bool = True) -> LowCmdMotors:
+    """The motor slots of a ``LowCmd_`` from CDR bytes: the values :func:`decode_lowcmd`
+    gives, after the same checks (and raising the same errors)."""
+    values = _payload_values(LOWCMD_LAYOUT, data, verify_crc)
+    LOWCMD_LAYOUT.check_finite(values)
+    return LowCmdMotors(values[_CMD_HEAD], values[_CMD_LEVEL_FLAG],
+                        *(values[_CMD_SLOTS[m]] for m in _MOTOR_CMD_MEMBERS))
+
+
+def encode_lowcmd_motors(
+    q: Sequence[float] | None = None,
+    dq: Sequence[float] | None = None,
+    kp: Sequence[float] | None = None,
+    kd: Sequence[float] | None = None,
+    tau: Sequence[float] | None = None,
+    *,
+    mode: int = MOTOR_MODE_SERVO,
+) -> bytes:
+    """``encode_lowcmd(make_lowcmd(q, dq, kp, kd, tau, mode=mode))``: the same bytes and the
+    same validation (arguments as :func:`make_lowcmd`; every other member at its default).
+
+    Raises:
+        InvalidField: more than 20 values, non-finite values or out-of-range members.
+    """
+    owner = "make_lowcmd"
+    values = list(_LOWCMD_TEMPLATE)
+    values[_CMD_SLOTS["mode"]] = [check_int(owner, "mode", mode, UINT8)] * NUM_MOTOR_SLOTS
+    for name, v in (("q", q), ("dq", dq), ("kp", kp), ("kd", kd), ("tau", tau)):
+        if v is not None:
+            values[_CMD_SLOTS[name]] = _per_slot(owner, name, v)
+    values[-1] = _crc(LOWCMD_LAYOUT, values)
+    return CDR_LE_HEADER + LOWCMD_LAYOUT.cdr_struct.pack(*values)
+
+
+def _state_range(path: str, n: int) -> slice:
+    first = LOWSTATE_LAYOUT.value_index(path)
+    return slice(first, first + n)
+
+
+_STATE_SLOTS = {m: _slots(LOWSTATE_LAYOUT, "motor_state", m)
+                for m in ("mode", "q", "dq", "tau_est", "q_raw", "dq_raw")}
+_STATE_IMU = {m: _state_range(f"imu_state.{m}", n)
+              for m, n in (("quaternion", 4), ("gyroscope", 3), ("accelerometer", 3), ("rpy", 3))}
+_STATE_FEET = {m: _state_range(m, 4) for m in ("foot_force", "foot_force_est")}
+_STATE_TICK = LOWSTATE_LAYOUT.value_index("tick")
+_LOWSTATE_TEMPLATE: tuple[Any, ...] = tuple(LOWSTATE_LAYOUT.flatten(make_lowstate()))
+
+
+def lowstate_value_index(path: str) -> int:
+    """Position of ``LowState_`` member ``path`` (e.g. ``"motor_state[3].q"``,
+    ``"imu_state.quaternion"`` for its first element) in :func:`decode_lowstate_values`."""
+    return LOWSTATE_LAYOUT.value_index(path)
+
+
+def decode_lowstate_values(data: bytes | bytearray | memoryview, *,
+                           verify_crc: bool = True) -> tuple[Any, ...]:
+    """The flat value tuple of a ``LowState_`` (member order, see
+    :func:`lowstate_value_index`) after the checks of :func:`decode_lowstate` (raising the
+    same errors); ``LOWSTATE_LAYOUT.build(values)`` is the message."""
+    return _payload_values(LOWSTATE_LAYOUT, data, verify_crc)
+
+
+def encode_lowstate_fields(
+    q: Sequence[float] | None = None,
+    dq: Sequence[float] | None = None,
+    tau_est: Sequence[float] | None = None,
+    *,
+    quaternion: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+    gyroscope: Sequence[float] = (0.0, 0.0, 0.0),
+    accelerometer: Sequence[float] = (0.0, 0.0, 0.0),
+    rpy: Sequence[float] = (0.0, 0.0, 0.0),
+    foot_force: Sequence[int] = (0, 0, 0, 0),
+    foot_force_est: Sequence[int] = (0, 0, 0, 0),
+    tick: int = 0,
+    mode: int = MOTOR_MODE_SERVO,
+) -> bytes:
+    """``encode_lowstate(make_lowstate(q, dq, tau_est, imu_state=IMUState_(quaternion,
+    gyroscope, accelerometer, rpy), foot_force=..., foot_force_est=..., tick=tick,
+    mode=mode))``: the same bytes and the same validation (units as there).
+
+    Raises:
+        InvalidField: wrong lengths, non-finite or out-of-range values.
+    """
+    owner = "make_lowstate"
+    values = list(_LOWSTATE_TEMPLATE)
+    values[_STATE_SLOTS["mode"]] = [check_int(owner, "mode", mode, UINT8)] * NUM_MOTOR_SLOTS
+    for name, v, slots in (("q", q, ("q", "q_raw")), ("dq", dq, ("dq", "dq_raw")),
+                           ("tau_est", tau_est, ("tau_est",))):
+        if v is not None:
+            per_slot = _per_slot(owner, name, v)
+            for slot in slots:
+                values[_STATE_SLOTS[slot]] = per_slot
+    imu_owner = "IMUState_"
+    for name, v in (("quaternion", quaternion), ("gyroscope", gyroscope),
+                    ("accelerometer", accelerometer), ("rpy", rpy)):
+        where = _STATE_IMU[name]
+        if isinstance(v, (str, bytes)) or len(v) != where.stop - where.start:
+            raise InvalidField(f"{imu_owner}.{name}: expected {where.stop - where.start} floats")
+        values[where] = [check_float(imu_owner, name, x, False) for x in v]
+    for name, v in (("foot_force", foot_force), ("foot_force_est", foot_force_est)):
+        if isinstance(v, (str, bytes)) or len(v) != 4:
+            raise InvalidField(f"LowState_.{name}: expected 4 integers")
+        values[_STATE_FEET[name]] = [check_int("LowState_", name, x, INT16) for x in v]
+    values[_STATE_TICK] = check_int("LowState_", "tick", tick, UINT32)
+    values[-1] = _crc(LOWSTATE_LAYOUT, values)
+    return CDR_LE_HEADER + LOWSTATE_LAYOUT.cdr_struct.pack(*values)

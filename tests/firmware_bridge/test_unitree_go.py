@@ -43,10 +43,15 @@ from firmware_bridge.codecs.unitree_go import (
     LowState_,
     MotorCmd_,
     MotorState_,
+    check_lowcmd,
     decode_lowcmd,
+    decode_lowcmd_motors,
     decode_lowstate,
+    decode_lowstate_values,
     encode_lowcmd,
+    encode_lowcmd_motors,
     encode_lowstate,
+    encode_lowstate_fields,
     lowcmd_c_image,
     lowcmd_crc,
     lowstate_c_image,
@@ -560,3 +565,92 @@ def test_invalid_fields_raise(build: object) -> None:
 def test_encode_rejects_wrong_type() -> None:
     with pytest.raises(TypeError):
         encode_lowcmd(make_lowstate())  # type: ignore[arg-type]
+
+
+# --- the 500 Hz paths agree with the message path ------------------------------------
+
+
+def _random_slots(rng: random.Random) -> list[float] | None:
+    if rng.random() < 0.2:
+        return None
+    return [rng.uniform(-60.0, 60.0) for _ in range(rng.randint(0, 20))]
+
+
+def test_encode_lowcmd_motors_is_the_message_path_byte_for_byte() -> None:
+    rng = random.Random(21)
+    for _ in range(200):
+        args = [_random_slots(rng) for _ in range(5)]
+        mode = rng.choice([0x00, 0x01, 0x0A])
+        wire = encode_lowcmd_motors(*args, mode=mode)
+        assert wire == encode_lowcmd(make_lowcmd(*args, mode=mode))
+    # numpy input and ints take the per-value path and give the same bytes
+    q = np.linspace(-1.0, 1.0, 12)
+    assert encode_lowcmd_motors(q, kp=[20] * 12) == encode_lowcmd(make_lowcmd(q, kp=[20] * 12))
+
+
+def test_decode_lowcmd_motors_reads_what_decode_lowcmd_reads() -> None:
+    rng = random.Random(22)
+    for _ in range(50):
+        msg = _random_lowcmd(rng)
+        wire = encode_lowcmd(msg)
+        m = decode_lowcmd_motors(wire)
+        full = decode_lowcmd(wire)
+        assert (m.head, m.level_flag) == (full.head, full.level_flag)
+        for member in ("mode", "q", "dq", "tau", "kp", "kd"):
+            assert getattr(m, member) == tuple(getattr(c, member) for c in full.motor_cmd)
+        check_lowcmd(wire)
+
+
+def test_encode_lowstate_fields_is_the_message_path_byte_for_byte() -> None:
+    rng = random.Random(23)
+    for _ in range(200):
+        q, dq, tau = (_random_slots(rng) for _ in range(3))
+        imu = {"quaternion": [rng.uniform(-1, 1) for _ in range(4)],
+               "gyroscope": [rng.uniform(-9, 9) for _ in range(3)],
+               "accelerometer": [rng.uniform(-30, 30) for _ in range(3)],
+               "rpy": [rng.uniform(-3, 3) for _ in range(3)]}
+        feet = [rng.randint(0, 32767) for _ in range(4)]
+        est = [rng.randint(-32768, 32767) for _ in range(4)]
+        tick, mode = rng.randrange(1 << 32), rng.choice([0x00, 0x01])
+        wire = encode_lowstate_fields(q, dq, tau, **imu, foot_force=feet, foot_force_est=est,
+                                      tick=tick, mode=mode)
+        msg = make_lowstate(q, dq, tau, imu_state=IMUState_(**{k: tuple(v) for k, v in imu.items()}),
+                            foot_force=tuple(feet), foot_force_est=tuple(est), tick=tick, mode=mode)
+        assert wire == encode_lowstate(msg)
+        assert LOWSTATE_LAYOUT.build(decode_lowstate_values(wire)) == decode_lowstate(wire)
+    # sensor values may be non-finite on the wire, as in the message path
+    nan_imu = encode_lowstate_fields(gyroscope=(math.nan, 0.0, math.inf))
+    assert nan_imu == encode_lowstate(make_lowstate(
+        imu_state=IMUState_(quaternion=(1.0, 0.0, 0.0, 0.0), gyroscope=(math.nan, 0.0, math.inf))))
+
+
+def test_fast_paths_fail_as_the_message_path_fails() -> None:
+    good = encode_lowcmd_motors(q=[0.2] * 12, kp=[30.0] * 12)
+    corrupted = bytearray(good)
+    corrupted[4 + LOWCMD_LAYOUT.node("motor_cmd[5].q").cdr_offset] ^= 0x01
+    values = LOWCMD_LAYOUT.flatten(make_lowcmd())
+    values[LOWCMD_LAYOUT.value_index("motor_cmd[2].tau")] = math.nan
+    values[-1] = crc32_core(LOWCMD_LAYOUT.c_struct.pack(*values), LOWCMD_CRC_WORDS)
+    nan_tau = CDR_LE_HEADER + LOWCMD_LAYOUT.cdr_struct.pack(*values)
+    for blob, error in ((bytes(corrupted), CrcMismatch), (good[:-1], TruncatedMessage),
+                        (good + b"\x00", TrailingBytes), (b"\x00\x00\x00\x00" + good[4:], BadEncapsulation),
+                        (nan_tau, InvalidField)):
+        for decode in (decode_lowcmd, decode_lowcmd_motors, check_lowcmd):
+            with pytest.raises(error):
+                decode(blob)
+    state = encode_lowstate_fields(q=[0.1] * 12)
+    broken = bytearray(state)
+    broken[10] ^= 0x40
+    for blob, error in ((bytes(broken), CrcMismatch), (state[:-2], TruncatedMessage)):
+        for decode in (decode_lowstate, decode_lowstate_values):
+            with pytest.raises(error):
+                decode(blob)
+    # bad arguments raise InvalidField, as make_lowcmd / make_lowstate do
+    for call in (lambda: encode_lowcmd_motors(q=[0.0] * 21), lambda: encode_lowcmd_motors(dq=[math.nan]),
+                 lambda: encode_lowcmd_motors(kp=[1e39]), lambda: encode_lowcmd_motors(tau=["0.1"]),
+                 lambda: encode_lowcmd_motors(mode=0x100), lambda: encode_lowstate_fields(q=[math.inf]),
+                 lambda: encode_lowstate_fields(quaternion=(1.0, 0.0, 0.0)),
+                 lambda: encode_lowstate_fields(foot_force=(0, 0, 0, 40000)),
+                 lambda: encode_lowstate_fields(tick=-1), lambda: encode_lowstate_fields(tick=1.0)):
+        with pytest.raises(InvalidField):
+            call()

@@ -48,6 +48,7 @@ from firmware_bridge.codecs import (
     decode_lowstate,
     encode_joint_commands,
     encode_lowcmd,
+    encode_lowstate,
     make_lowcmd,
 )
 from firmware_bridge.codecs.nero_can import EstopAction
@@ -364,6 +365,8 @@ def test_a_stands_on_lowcmd_and_reports_state_in_wire_order(rig):
 
     ls = rig.last_state()  # decode_lowstate checks the CRC
     assert ls.tick == 3000
+    # the published bytes (the 500 Hz path) are the message path's
+    assert p.go2.lowstate_bytes(d, 3000) == encode_lowstate(p.go2.lowstate(d, 3000))
     for slot, name in enumerate(GO2_WIRE_ORDER):
         ms = ls.motor_state[slot]
         assert ms.q == pytest.approx(_mj_qpos(m, d, name), abs=1e-6), name

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -53,8 +54,9 @@ from ctcs.twin.model import TwinModel
 from firmware_bridge.codecs.unitree_go import (
     MOTOR_MODE_SERVO,
     IMUState_,
-    LowCmd_,
+    LowCmdMotors,
     LowState_,
+    encode_lowstate_fields,
     make_lowstate,
 )
 from firmware_bridge.nero_emulator import JointMeasurement, NeroEmulator, NeroEmulatorConfig
@@ -167,11 +169,12 @@ class Go2MotorCommand:
             object.__setattr__(self, name, a)
 
     @classmethod
-    def from_lowcmd(cls, msg: LowCmd_) -> Go2MotorCommand:
-        """Slots 0..11 of a decoded ``LowCmd_`` (the codec has checked CRC and finiteness)."""
-        m = msg.motor_cmd[:GO2_NUM_MOTORS]
-        return cls(mode=[c.mode for c in m], q=[c.q for c in m], dq=[c.dq for c in m],
-                   tau=[c.tau for c in m], kp=[c.kp for c in m], kd=[c.kd for c in m])
+    def from_lowcmd_motors(cls, m: LowCmdMotors) -> Go2MotorCommand:
+        """Slots 0..11 of a decoded ``LowCmd_`` (``decode_lowcmd_motors``: the codec has
+        checked CRC and finiteness)."""
+        n = GO2_NUM_MOTORS
+        return cls(mode=m.mode[:n], q=m.q[:n], dq=m.dq[:n], tau=m.tau[:n], kp=m.kp[:n],
+                   kd=m.kd[:n])
 
     def holding(self, q_rad: np.ndarray) -> Go2MotorCommand:
         """This command with its position targets moved to q_rad (12,) [rad] and zero target
@@ -243,20 +246,30 @@ class Go2Firmware:
         self.tau_Nm = tau
         return tau
 
+    def _lowstate_fields(self, data: mujoco.MjData, tick_ms: int) -> dict[str, Any]:
+        q, dq = self.joint_state(data)
+        sd = data.sensordata
+        R = data.site_xmat[self.twin.imu_site_id].reshape(3, 3)
+        feet = tuple(int(min(_INT16_MAX, max(0.0, round(float(sd[i]))))) for i in self._touch)
+        return {"q": q.tolist(), "dq": dq.tolist(), "tau_est": self.tau_Nm.tolist(),
+                "quaternion": tuple(sd[self._quat].tolist()),
+                "gyroscope": tuple(sd[self._gyro].tolist()),
+                "accelerometer": tuple(sd[self._acc].tolist()),
+                "rpy": tuple(rpy_from_matrix(R).tolist()),
+                "foot_force": feet, "foot_force_est": feet, "tick": int(tick_ms) % _UINT32}
+
     def lowstate(self, data: mujoco.MjData, tick_ms: int) -> LowState_:
         """``LowState_`` of the current state (``data`` after mj_step1: positions and
         velocities current, accelerometer and touch from the last acceleration stage),
         tau_est = the last applied torques, tick = tick_ms (mod 2³²)."""
-        q, dq = self.joint_state(data)
-        sd = data.sensordata
-        R = data.site_xmat[self.twin.imu_site_id].reshape(3, 3)
-        imu = IMUState_(quaternion=tuple(sd[self._quat].tolist()),
-                        gyroscope=tuple(sd[self._gyro].tolist()),
-                        accelerometer=tuple(sd[self._acc].tolist()),
-                        rpy=tuple(rpy_from_matrix(R).tolist()))
-        feet = tuple(int(min(_INT16_MAX, max(0.0, round(float(sd[i]))))) for i in self._touch)
-        return make_lowstate(q.tolist(), dq.tolist(), self.tau_Nm.tolist(), imu_state=imu,
-                             foot_force=feet, foot_force_est=feet, tick=int(tick_ms) % _UINT32)
+        f = self._lowstate_fields(data, tick_ms)
+        imu = IMUState_(**{k: f.pop(k) for k in ("quaternion", "gyroscope", "accelerometer", "rpy")})
+        return make_lowstate(f.pop("q"), f.pop("dq"), f.pop("tau_est"), imu_state=imu, **f)
+
+    def lowstate_bytes(self, data: mujoco.MjData, tick_ms: int) -> bytes:
+        """``encode_lowstate(self.lowstate(data, tick_ms))`` without the message objects (the
+        twin's 500 Hz path; the same bytes)."""
+        return encode_lowstate_fields(**self._lowstate_fields(data, tick_ms))
 
 
 class NeroFirmware:

@@ -111,8 +111,7 @@ from firmware_bridge.codecs.errors import CodecError, CrcMismatch
 from firmware_bridge.codecs.unitree_go import (
     HEAD,
     LEVEL_FLAG_LOW,
-    decode_lowcmd,
-    encode_lowstate,
+    decode_lowcmd_motors,
 )
 from firmware_bridge.nero_emulator import NeroEmulatorConfig
 from firmware_bridge.transports.can_transport import CanConfig, CanPort
@@ -536,7 +535,7 @@ class TwinProcess:
     # ------------------------------------------------------------------ zenoh callbacks
     def _on_lowcmd(self, payload: bytes) -> None:
         try:
-            msg = decode_lowcmd(payload)
+            msg = decode_lowcmd_motors(payload)
         except CrcMismatch:
             with self._lock:
                 self._count["lowcmd_bad_crc"] += 1
@@ -552,7 +551,7 @@ class TwinProcess:
                 self._count["lowcmd_malformed"] += 1
                 self._rejected["NotLowLevel"] += 1
             return
-        cmd = Go2MotorCommand.from_lowcmd(msg)
+        cmd = Go2MotorCommand.from_lowcmd_motors(msg)
         with self._lock:
             self._pending_cmd = cmd
             self._pending_cmd_wall_s = time.perf_counter()
@@ -776,7 +775,7 @@ class TwinProcess:
             # 5. outputs at t_{k+1}
             t = self._k * self.dt_s
             if self._k % period == 0:
-                publisher.put(encode_lowstate(self.go2.lowstate(d, round(t * 1000.0))))
+                publisher.put(self.go2.lowstate_bytes(d, round(t * 1000.0)))
                 self._lowstate_published += 1
             for frame in self.nero.emulator.step(t):
                 port.send(frame, timeout_s=0.0)
