@@ -42,6 +42,7 @@ import can
 
 from firmware_bridge.codecs.errors import BadDlc, CodecError, UnknownFrame
 from firmware_bridge.codecs.nero_can import (
+    ARM_OUTPUT_IDS,
     ALL_JOINTS,
     NUM_JOINTS,
     ArmStatus,
@@ -384,8 +385,13 @@ class NeroEmulator:
     # -- CAN side -----------------------------------------------------------------------
 
     def on_frame(self, frame: CanFrame | can.Message) -> None:
-        """Consume one received frame (never raises on bad frames: they are counted)."""
+        """Consume one received frame (never raises on bad frames: they are counted). A
+        standard frame with an id the arm sends (feedback, status; on a shared bus the
+        emulator receives its own output) is counted as foreign without being decoded."""
         self._count["frames"] += 1
+        if frame.arbitration_id in ARM_OUTPUT_IDS and not getattr(frame, "is_extended_id", False):
+            self._count["foreign"] += 1
+            return
         try:
             msg = decode_frame(frame)
         except CodecError as exc:

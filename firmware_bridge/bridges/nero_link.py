@@ -48,6 +48,7 @@ import can
 from firmware_bridge.bridges.watchdog import TIME_EPS_S, Watchdog
 from firmware_bridge.codecs.errors import BadDlc, CodecError, UnknownFrame
 from firmware_bridge.codecs.nero_can import (
+    ARM_INPUT_IDS,
     ALL_JOINTS,
     NUM_JOINTS,
     ArmStatus,
@@ -210,9 +211,15 @@ class NeroLink:
             now_s: receipt time [s] (default: the link's clock).
 
         Returns:
-            True if it was accepted feedback; False otherwise (counted, never raised).
+            True if it was accepted feedback; False otherwise (counted, never raised). A
+            standard frame with a command id (on a shared bus the link's own commands come
+            back) is counted as foreign without being decoded.
         """
         now = self._clock() if now_s is None else now_s
+        if frame.arbitration_id in ARM_INPUT_IDS and not getattr(frame, "is_extended_id", False):
+            with self._lock:
+                self._count["foreign"] += 1
+            return False
         try:
             msg = decode_frame(frame)
         except CodecError as exc:

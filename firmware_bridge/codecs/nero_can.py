@@ -51,6 +51,8 @@ __all__ = [
     "ALL_JOINTS",
     "CAN_BITRATE",
     "DLC",
+    "ARM_INPUT_IDS",
+    "ARM_OUTPUT_IDS",
     "NUM_JOINTS",
     "ArmStatus",
     "CanFrame",
@@ -764,6 +766,13 @@ _DECODERS: dict[int, Any] = {
 }
 if set(_DECODERS) != {int(f) for f in FrameId}:
     raise AssertionError("FrameId and the decoder table disagree")
+
+#: Ids the arm sends (joint and motor feedback, status): what a bus listener of the arm's
+#: own side (an emulator) sees of its own output.
+ARM_OUTPUT_IDS: frozenset[int] = frozenset(
+    [*JointFeedback.IDS.values(), *_HIGH_SPEED_IDS, ArmStatus.ID])
+#: Ids the arm receives (joint targets, mode, enable, emergency stop).
+ARM_INPUT_IDS: frozenset[int] = frozenset(int(f) for f in FrameId) - ARM_OUTPUT_IDS
 
 
 def decode_frame(frame: CanFrame | can.Message) -> NeroFrame:
