@@ -216,8 +216,14 @@ class NeroBridge:
         next_state = next_status = next_tick = time.monotonic()
         while not stop.is_set():
             msg = self.port.recv(timeout_s=cfg.tick_period_s)
+            # Drain the bus only until the next periodic duty is due: behind a backlog (a
+            # starved host, the arm's 2250 frames/s arriving in bursts) an unbounded drain
+            # published no state for over a second; the rest waits in the socket buffer.
+            due = min(next_tick, next_state, next_status)
             while msg is not None:
                 self.link.on_frame(msg)
+                if time.monotonic() >= due:
+                    break
                 msg = self.port.recv(timeout_s=0.0)
             now = time.monotonic()
             if now >= next_tick:
