@@ -8,10 +8,13 @@ estop → state stream cut (twin paused: watchdogs) → clean exit of every proc
 
 Timing: nothing is asserted on durations; every wait has a generous timeout. The
 watchdog limits in the test config — the bridges', the controller's and the twin's Go2
-firmware's — are raised from 50 ms to 1 s: on a 2-core machine the four 500 Hz processes
-stall the command stream past 50 ms every few seconds (measured: 10 firmware trips in 30 s
-of a held stance, which sank it 10 cm; none with 1 s). The 50 ms defaults are exercised by
-tests/firmware_bridge and tests/twin.
+firmware's — are raised from 50 ms to WATCHDOG_S: on a 2-core machine the four 500 Hz
+processes stall the state and command streams past 50 ms every few seconds (measured: 10
+firmware trips in 30 s of a held stance, which sank it 10 cm). 1 s sufficed until a slower
+host of the same kind (2026-12-19: 14 300 instead of 38 600 LPs/s per core in
+benchmarks/lp_throughput.py, the twin at 0.4-0.6 of real time in the stack) showed gaps of
+0.3-0.8 s in every relayed stream of a standing stack and tripped 1 s watchdogs in most
+runs. The 50 ms defaults are exercised by tests/firmware_bridge and tests/twin.
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ from typing import Any
 
 import pytest
 
+
+#: Every staleness limit of the stack under test [s] (`ctcs up --watchdog-s`).
+WATCHDOG_S = 3.0
 
 TASK_A = "paper/sticking/5/20"
 # The changed task: another wrench, a new selection and stance on the wall. The 50 N task that
@@ -150,7 +156,7 @@ class Stack:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "ctcs.cli.main", "up", "--robot", self.robot, "--twin",
              "--zenoh-endpoint", self.endpoint, "--can-port", str(self.can_port),
-             "--watchdog-s", "1.0", "--json"],
+             "--watchdog-s", repr(WATCHDOG_S), "--json"],
             stdout=subprocess.PIPE, stderr=self._stderr, env=env)
         time.sleep(1.0)  # the twin binds the endpoint first
         self.session = None
@@ -253,7 +259,7 @@ def test_select_query_from_a_separate_client(stack):
     assert result["selection_s"] > 0
     # `ctcs up --watchdog-s` handed its limit to the twin
     twin_argv = Path(f"/proc/{stack.children()['twin']}/cmdline").read_bytes().split(b"\0")
-    assert twin_argv[twin_argv.index(b"--go2-lost-command-s") + 1] == b"1.0"
+    assert float(twin_argv[twin_argv.index(b"--go2-lost-command-s") + 1]) == WATCHDOG_S
     # the controller kept publishing status while it selected
     stack.status.wait_for(lambda st: True, 5.0, "status")
     assert stack.status.count() > before

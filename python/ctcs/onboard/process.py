@@ -48,7 +48,12 @@ from ctcs.onboard.selection_worker import SelectionFailed, SelectionTimeout, Sel
 from firmware_bridge.bridges.go2_link import Go2Link
 from firmware_bridge.bridges.relay import RelayPayloadError, encode_relay, float_list, parse_relay, relay_keys
 from firmware_bridge.codecs.errors import CodecError
-from firmware_bridge.codecs.unitree_go import LowState_, decode_lowstate, encode_lowcmd, make_lowcmd
+from firmware_bridge.codecs.unitree_go import (
+    LowState_,
+    decode_lowstate,
+    encode_lowcmd,
+    encode_lowcmd_motors,
+)
 from firmware_bridge.remote import RemoteServer
 from firmware_bridge.remote.messages import RemoteError
 from firmware_bridge.transports.zenoh_transport import BytesPublisher, BytesSubscriber, open_session
@@ -421,8 +426,7 @@ class OnboardProcess:
         def wire(x: np.ndarray) -> list[float]:
             return x[legs][w].tolist()
 
-        msg = make_lowcmd(wire(q), wire(dq), wire(kp), wire(kd), wire(tau))
-        self._put_lowcmd(encode_lowcmd(msg))
+        self._put_lowcmd(encode_lowcmd_motors(wire(q), wire(dq), wire(kp), wire(kd), wire(tau)))
         if now - self._last_arm_s >= self.settings.arm_command_period_s - 1e-9:
             self._last_arm_s = now
             self._nero_pub.put(encode_relay("targets", q_rad=q[self._arm_idx].tolist()))
@@ -462,6 +466,8 @@ class OnboardProcess:
         joints_err = (q[7:] - q_ref[7:])
         st = self._controller.stats
         times = np.array(st.solve_times_s[-200:]) if st.solve_times_s else np.zeros(0)
+        cpu = np.array(st.solve_cpu_times_s[-200:]) if st.solve_cpu_times_s else np.zeros(0)
+        iters = np.array(st.iterations[-200:]) if st.iterations else np.zeros(0)
         return {
             "tracking": {
                 "base_height_m": float(q[2]),
@@ -477,6 +483,10 @@ class OnboardProcess:
                 "last_s": float(times[-1]) if len(times) else None,
                 "mean_s": float(times.mean()) if len(times) else None,
                 "p99_s": float(np.quantile(times, 0.99)) if len(times) else None,
+                # CPU time of the solving thread: wall ≫ CPU means the solver waited for a core
+                "cpu_mean_s": float(cpu.mean()) if len(cpu) else None,
+                "cpu_p99_s": float(np.quantile(cpu, 0.99)) if len(cpu) else None,
+                "iterations_median": float(np.median(iters)) if len(iters) else None,
                 "last_plan_status": st.last_plan_status,
             },
         }
