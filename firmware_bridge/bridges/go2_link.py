@@ -46,7 +46,6 @@ from firmware_bridge.codecs.unitree_go import (
     LowState_,
     decode_lowstate_values,
     encode_lowcmd,
-    lowstate_value_index,
     make_lowcmd,
 )
 from firmware_bridge.transports.zenoh_transport import BytesPublisher, BytesSubscriber
@@ -150,9 +149,9 @@ class Go2State:
 #: Positions (in the flat ``LowState_`` values) of what the controller reads: the IMU's
 #: quaternion, gyroscope and accelerometer, and q, dq, tau_est of motors 0..11.
 _READ_BY_CONTROLLER: tuple[int, ...] = tuple(
-    [lowstate_value_index(f"imu_state.{m}") + k
+    [LOWSTATE_LAYOUT.value_index(f"imu_state.{m}") + k
      for m, n in (("quaternion", 4), ("gyroscope", 3), ("accelerometer", 3)) for k in range(n)]
-    + [lowstate_value_index(f"motor_state[{i}].{m}")
+    + [LOWSTATE_LAYOUT.value_index(f"motor_state[{i}].{m}")
        for i in range(GO2_NUM_MOTORS) for m in ("q", "dq", "tau_est")])
 
 

@@ -83,7 +83,6 @@ __all__ = [
     "encode_lowcmd_motors",
     "encode_lowstate",
     "encode_lowstate_fields",
-    "lowstate_value_index",
     "lowcmd_c_image",
     "lowcmd_crc",
     "lowstate_c_image",
@@ -756,17 +755,11 @@ _STATE_TICK = LOWSTATE_LAYOUT.value_index("tick")
 _LOWSTATE_TEMPLATE: tuple[Any, ...] = tuple(LOWSTATE_LAYOUT.flatten(make_lowstate()))
 
 
-def lowstate_value_index(path: str) -> int:
-    """Position of ``LowState_`` member ``path`` (e.g. ``"motor_state[3].q"``,
-    ``"imu_state.quaternion"`` for its first element) in :func:`decode_lowstate_values`."""
-    return LOWSTATE_LAYOUT.value_index(path)
-
-
 def decode_lowstate_values(data: bytes | bytearray | memoryview, *,
                            verify_crc: bool = True) -> tuple[Any, ...]:
-    """The flat value tuple of a ``LowState_`` (member order, see
-    :func:`lowstate_value_index`) after the checks of :func:`decode_lowstate` (raising the
-    same errors); ``LOWSTATE_LAYOUT.build(values)`` is the message."""
+    """The flat value tuple of a ``LowState_`` (member order: ``LOWSTATE_LAYOUT.value_index``)
+    after the checks of :func:`decode_lowstate` (raising the same errors);
+    ``LOWSTATE_LAYOUT.build(values)`` is the message."""
     return _payload_values(LOWSTATE_LAYOUT, data, verify_crc)
 
 
