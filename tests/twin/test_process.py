@@ -487,9 +487,9 @@ def test_e_load_from_zenoh_appears_in_the_wrist_sensor(rig):
     bad = [b"{", b'{"ee_wrench": [1, 2, 3]}', b'{"ee_wrench": [NaN, 0, 0, 0, 0, 0]}',
            b'{"ee_wrench": [0, 0, 0, 0, 0, 0], "extra": 1}',
            b'{"ee_wrench": [true, 0, 0, 0, 0, 0]}']
-    for payload in bad:
-        rig.load.put(payload)
-    assert _wait(lambda: p.counters.load_rejected == len(bad))
+    for k, payload in enumerate(bad, start=1):   # one at a time: a burst of express puts
+        rig.load.put(payload)                    # can be dropped under congestion
+        assert _wait(lambda k=k: p.counters.load_rejected == k), payload
     rig.hold(0.02)
     assert p.counters.load_updates == n + 1
     np.testing.assert_array_equal(p.ee_load, wrench)
