@@ -446,7 +446,11 @@ def _crc(layout: Layout, values: Sequence[Any]) -> int:
 def _encode(layout: Layout, msg: Any) -> bytes:
     if type(msg) is not layout.root:
         raise TypeError(f"expected {layout.root.__name__}, got {type(msg).__name__}")
-    values = layout.flatten(msg)
+    return _seal(layout, layout.flatten(msg))
+
+
+def _seal(layout: Layout, values: list[Any]) -> bytes:
+    """CDR bytes of a flat value list, its CRC filled in (``values[-1]`` is overwritten)."""
     values[-1] = _crc(layout, values)
     try:
         payload = layout.cdr_struct.pack(*values)
@@ -703,15 +707,21 @@ class LowCmdMotors:
 def check_lowcmd(data: bytes | bytearray | memoryview, *, verify_crc: bool = True) -> None:
     """The checks of :func:`decode_lowcmd` without building the message (a link that forwards
     the bytes it checked). Raises exactly what :func:`decode_lowcmd` raises."""
-    LOWCMD_LAYOUT.check_finite(_payload_values(LOWCMD_LAYOUT, data, verify_crc))
+    _checked_lowcmd_values(data, verify_crc)
+
+
+def _checked_lowcmd_values(data: bytes | bytearray | memoryview,
+                           verify_crc: bool) -> tuple[Any, ...]:
+    values = _payload_values(LOWCMD_LAYOUT, data, verify_crc)
+    LOWCMD_LAYOUT.check_finite(values)
+    return values
 
 
 def decode_lowcmd_motors(data: bytes | bytearray | memoryview, *,
                          verify_crc: bool = True) -> LowCmdMotors:
     """The motor slots of a ``LowCmd_`` from CDR bytes: the values :func:`decode_lowcmd`
     gives, after the same checks (and raising the same errors)."""
-    values = _payload_values(LOWCMD_LAYOUT, data, verify_crc)
-    LOWCMD_LAYOUT.check_finite(values)
+    values = _checked_lowcmd_values(data, verify_crc)
     return LowCmdMotors(values[_CMD_HEAD], values[_CMD_LEVEL_FLAG],
                         *(values[_CMD_SLOTS[m]] for m in _MOTOR_CMD_MEMBERS))
 
@@ -737,8 +747,7 @@ def encode_lowcmd_motors(
     for name, v in (("q", q), ("dq", dq), ("kp", kp), ("kd", kd), ("tau", tau)):
         if v is not None:
             values[_CMD_SLOTS[name]] = _per_slot(owner, name, v)
-    values[-1] = _crc(LOWCMD_LAYOUT, values)
-    return CDR_LE_HEADER + LOWCMD_LAYOUT.cdr_struct.pack(*values)
+    return _seal(LOWCMD_LAYOUT, values)
 
 
 def _state_range(path: str, n: int) -> slice:
@@ -768,18 +777,19 @@ def encode_lowstate_fields(
     dq: Sequence[float] | None = None,
     tau_est: Sequence[float] | None = None,
     *,
-    quaternion: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
-    gyroscope: Sequence[float] = (0.0, 0.0, 0.0),
-    accelerometer: Sequence[float] = (0.0, 0.0, 0.0),
-    rpy: Sequence[float] = (0.0, 0.0, 0.0),
-    foot_force: Sequence[int] = (0, 0, 0, 0),
-    foot_force_est: Sequence[int] = (0, 0, 0, 0),
-    tick: int = 0,
+    quaternion: Sequence[float] | None = None,
+    gyroscope: Sequence[float] | None = None,
+    accelerometer: Sequence[float] | None = None,
+    rpy: Sequence[float] | None = None,
+    foot_force: Sequence[int] | None = None,
+    foot_force_est: Sequence[int] | None = None,
+    tick: int | None = None,
     mode: int = MOTOR_MODE_SERVO,
 ) -> bytes:
     """``encode_lowstate(make_lowstate(q, dq, tau_est, imu_state=IMUState_(quaternion,
     gyroscope, accelerometer, rpy), foot_force=..., foot_force_est=..., tick=tick,
-    mode=mode))``: the same bytes and the same validation (units as there).
+    mode=mode))``: the same bytes and the same validation (units as there). A member left
+    None keeps the message's default (identity quaternion, zero rates, forces and tick).
 
     Raises:
         InvalidField: wrong lengths, non-finite or out-of-range values.
@@ -796,14 +806,18 @@ def encode_lowstate_fields(
     imu_owner = "IMUState_"
     for name, v in (("quaternion", quaternion), ("gyroscope", gyroscope),
                     ("accelerometer", accelerometer), ("rpy", rpy)):
+        if v is None:
+            continue
         where = _STATE_IMU[name]
         if isinstance(v, (str, bytes)) or len(v) != where.stop - where.start:
             raise InvalidField(f"{imu_owner}.{name}: expected {where.stop - where.start} floats")
         values[where] = [check_float(imu_owner, name, x, False) for x in v]
     for name, v in (("foot_force", foot_force), ("foot_force_est", foot_force_est)):
+        if v is None:
+            continue
         if isinstance(v, (str, bytes)) or len(v) != 4:
             raise InvalidField(f"LowState_.{name}: expected 4 integers")
         values[_STATE_FEET[name]] = [check_int("LowState_", name, x, INT16) for x in v]
-    values[_STATE_TICK] = check_int("LowState_", "tick", tick, UINT32)
-    values[-1] = _crc(LOWSTATE_LAYOUT, values)
-    return CDR_LE_HEADER + LOWSTATE_LAYOUT.cdr_struct.pack(*values)
+    if tick is not None:
+        values[_STATE_TICK] = check_int("LowState_", "tick", tick, UINT32)
+    return _seal(LOWSTATE_LAYOUT, values)
