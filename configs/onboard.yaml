@@ -70,3 +70,7 @@ up:
   # 500 Hz) stalls the command stream past 50 ms now and then: each trip damps the legs for the
   # rest of the gap and a leaning stance sinks (docs/twin.md).
   twin_go2_lost_command_s: null
+  # --twin: "commands" makes each of the twin's physics steps wait for a fresh LowCmd_ (never
+  # faster than real time), so a starved controller slows the simulated clock instead of leaving
+  # the physics uncommanded; "wall": the wall clock alone, as the robot (`ctcs twin --pace`).
+  twin_pace: commands

@@ -15,6 +15,12 @@ host of the same kind (2026-12-19: 14 300 instead of 38 600 LPs/s per core in
 benchmarks/lp_throughput.py, the twin at 0.4-0.6 of real time in the stack) showed gaps of
 0.3-0.8 s in every relayed stream of a standing stack and tripped 1 s watchdogs in most
 runs. The 50 ms defaults are exercised by tests/firmware_bridge and tests/twin.
+
+The twin is command-paced (`ctcs up --twin-pace commands`, docs/twin.md): each physics step
+waits for a fresh LowCmd_, so a controller or bridge descheduled by the host slows the
+simulated clock instead of leaving the physics under a stale command. Holding is judged over
+simulated time. (Paced by the wall clock alone, a CI host on which every control tick ran late
+held the 20 N wall stance 9.8 cm off its candidate after 2 s.)
 """
 
 from __future__ import annotations
@@ -36,6 +42,9 @@ import pytest
 
 #: Every staleness limit of the stack under test [s] (`ctcs up --watchdog-s`).
 WATCHDOG_S = 3.0
+#: The longest wall-clock wait for a stretch of simulated time [s] (the command-paced twin
+#: runs at 0.2-0.3 of real time on a 2-core host that the stack saturates).
+SIM_TIMEOUT_S = 60.0
 
 TASK_A = "paper/sticking/5/20"
 # The changed task: another wrench, a new selection and stance on the wall. The 50 N task that
@@ -137,6 +146,17 @@ class TruthWatch:
             assert self.samples, "no ground truth from the twin"
             return self.samples[-1]
 
+    def wait_sim(self, dt_s: float, timeout_s: float) -> float:
+        """Wait until dt_s [s] of simulated time have passed (the twin's clock, which a
+        command-paced twin slows on a starved host); returns the simulated time reached."""
+        t_end = self.latest()["t_s"] + dt_s
+        deadline = time.monotonic() + timeout_s
+        while (t := self.latest()["t_s"]) < t_end:
+            assert time.monotonic() < deadline, (
+                f"the twin's clock reached {t:.3f} s of {t_end:.3f} s in {timeout_s} s")
+            time.sleep(0.05)
+        return t
+
     def since(self, t_s: float) -> list[dict]:
         """Samples with simulated time ≥ t_s."""
         with self._lock:
@@ -158,7 +178,7 @@ class Stack:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "ctcs.cli.main", "up", "--robot", self.robot, "--twin",
              "--zenoh-endpoint", self.endpoint, "--can-port", str(self.can_port),
-             "--watchdog-s", repr(WATCHDOG_S), "--json"],
+             "--watchdog-s", repr(WATCHDOG_S), "--twin-pace", "commands", "--json"],
             stdout=subprocess.PIPE, stderr=self._stderr, env=env)
         time.sleep(1.0)  # the twin binds the endpoint first
         self.session = None
@@ -325,9 +345,8 @@ def _check_holding_inner(stack, ack, hold_s: float) -> None:
     surface, seq = ack.result["surface"], ack.result["task_seq"]
     q_c = np.array(ack.result["q"])
     seq0 = stack.status.latest.seq
-    time.sleep(0.5)                                   # placement transient
-    t0 = stack.truth.latest()["t_s"]
-    time.sleep(hold_s)
+    t0 = stack.truth.wait_sim(0.5, SIM_TIMEOUT_S)     # placement transient
+    stack.truth.wait_sim(hold_s, SIM_TIMEOUT_S)
     st = stack.status.latest
     assert st.seq > seq0 + 5                          # status kept flowing
     s = st.status

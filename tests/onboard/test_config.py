@@ -19,6 +19,7 @@ def test_shipped_config_loads():
     assert cfg.controller.support_plane == "observed"
     assert cfg.controller.arm_state == "commanded"
     assert cfg.up.twin_go2_lost_command_s is None       # the twin firmware's own 50 ms
+    assert cfg.up.twin_pace == "commands"
     assert cfg.go2_bridge["stale_after_s"] == pytest.approx(0.05)
 
 
@@ -35,6 +36,7 @@ def test_twin_watchdog_override(tmp_path):
     (("controller", "selection", "nice"), -1, "nice"),
     (("up", "twin_go2_lost_command_s"), -0.1, "twin_go2_lost_command_s"),
     (("up", "twin_go2_lost_command_s"), "soon", "twin_go2_lost_command_s"),
+    (("up", "twin_pace"), "sometimes", "twin_pace"),
     (("controller", "support_plane"), "ceiling", "support_plane"),
     (("controller", "arm_state"), "guessed", "arm_state"),
     (("controller", "status_period_s"), 0.5, "10 Hz"),

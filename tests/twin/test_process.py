@@ -102,12 +102,13 @@ def twin_kinetic(robot, scene):
 class Rig:
     """A twin process plus a client (zenoh session, CAN bus) talking to it."""
 
-    def __init__(self, robot, scene, twin, **process_kwargs) -> None:
+    def __init__(self, robot, scene, twin, config: dict | None = None, **process_kwargs) -> None:
         endpoint = f"tcp/127.0.0.1:{_free_port()}"
         channel = f"twin-test-{uuid.uuid4().hex[:8]}"
         cfg = TwinProcessConfig(zenoh=ZenohConfig(listen_endpoints=(endpoint,),
                                                   scouting_delay_s=0.0),
-                                can=CanConfig(interface="virtual", channel=channel))
+                                can=CanConfig(interface="virtual", channel=channel),
+                                **(config or {}))
         self.robot, self.scene = robot, scene
         self.proc = TwinProcess(cfg, robot=robot, scene=scene, twin=twin, **process_kwargs)
         self.client = open_session(ZenohConfig(connect_endpoints=(endpoint,),
@@ -543,6 +544,56 @@ def test_lockstep_is_deterministic_and_real_time_is_paced(robot, scene, twin):
         assert rep.late_steps <= rep.steps
     finally:
         r.close()
+
+
+def test_command_pacing_commands_every_step_and_falls_back_on_silence(robot, scene, twin):
+    """Command-paced real time: each step waits for a LowCmd_ received since the previous
+    one. Commands 100 ms apart (50 steps of wall-paced physics, twice the firmware's 50 ms
+    watchdog) then command every step: about one step per command, no watchdog trip. When
+    they stop, one wait of command_wait_s ends in vain and the twin steps on the wall clock
+    alone, where its firmware watchdog trips as on the robot."""
+    wait_s, gap_s, n_cmd = 0.3, 0.1, 10
+    r = Rig(robot, scene, twin, config=dict(command_paced=True, command_wait_s=wait_s,
+                                           start_on_command=True))
+    try:
+        stop = threading.Event()
+        out: list = []
+        runner = threading.Thread(target=lambda: out.append(r.proc.run(stop)))
+        runner.start()
+        try:
+            assert _wait(lambda: len(r.states) > 20)      # before any command: real time
+            r.publish(r.stand_bytes)
+            time.sleep(gap_s)
+            s0 = len(r.states)
+            for _ in range(n_cmd):
+                r.publish(r.stand_bytes)
+                time.sleep(gap_s)
+            s1 = len(r.states)
+            # one step per command (a state in flight may land on either side of s0 / s1)
+            assert n_cmd - 2 <= s1 - s0 <= n_cmd + 2, (s0, s1)
+            # silence: after wait_s the twin runs on the wall clock, ~500 steps per second
+            assert _wait(lambda: len(r.states) > s1 + 100, wait_s + 2.0)
+        finally:
+            stop.set()
+            runner.join(10.0)
+        rep = out[0]
+        c = rep.counters
+        assert rep.command_paced and rep.paced
+        assert c.command_waits >= n_cmd - 1 and c.command_wait_timeouts == 1, c
+        assert rep.command_wait_s >= n_cmd * gap_s * 0.8 + wait_s * 0.9, rep
+        assert c.watchdog_trips == 1, c                 # only once the commands stopped
+        assert rep.sim_time_s <= rep.wall_time_s + r.proc.dt_s   # never ahead of real time
+    finally:
+        r.close()
+
+
+def test_command_pacing_settings_are_checked():
+    with pytest.raises(ValueError, match="command_wait_s"):
+        TwinProcessConfig(command_paced=True, command_wait_s=0.0)
+    with pytest.raises(ValueError, match="command_wait_s"):
+        TwinProcessConfig(command_wait_s=math.nan)
+    with pytest.raises(ValueError, match="command_paced"):
+        TwinProcessConfig(command_paced=1)
 
 
 def test_task_sets_friction_and_load(robot, scene, twin_kinetic):

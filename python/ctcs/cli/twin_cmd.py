@@ -27,6 +27,8 @@ DEFAULT_ZENOH_ENDPOINT = "tcp/127.0.0.1:7447"
 #: Default CAN interface: python-can over UDP multicast reaches other processes on the host.
 DEFAULT_CAN_INTERFACE = "udp_multicast"
 CAN_INTERFACES = ("virtual", "udp_multicast", "socketcan")
+#: ``--pace``: real time paced by the wall clock alone, or by the commands as well.
+PACES = ("wall", "commands")
 
 
 class TwinCliError(ValueError):
@@ -67,8 +69,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="the Go2 firmware's watchdog: a LowCmd_ older than S seconds is no "
                    "longer applied and the motors damp (default: the firmware model's, 50 ms; a "
                    "loaded host's scheduling stalls trip it, see docs/twin.md)")
-    p.add_argument("--lockstep", action="store_true",
-                   help="do not pace to the wall clock (deterministic, as fast as possible)")
+    pace = p.add_mutually_exclusive_group()
+    pace.add_argument("--lockstep", action="store_true",
+                      help="do not pace to the wall clock (deterministic, as fast as possible)")
+    pace.add_argument("--pace", choices=PACES, default=None,
+                      help="real time paced by the wall clock alone ('wall', the default) or also "
+                      "by the commands ('commands': each physics step waits for a fresh LowCmd_, "
+                      "so a starved controller slows the simulated clock instead of leaving the "
+                      "physics uncommanded; for a host too small for the stack, see docs/twin.md)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=run_twin_command)
     return p
@@ -145,7 +153,8 @@ def run_twin_command(args: argparse.Namespace) -> int:
         except ValueError as e:
             raise TwinCliError(f"--go2-lost-command-s: {e}") from None
     cfg = TwinProcessConfig(zenoh=zcfg, can=ccfg, start_on_command=args.start_on_command,
-                            go2=go2)
+                            go2=go2, **({} if args.pace is None
+                                        else {"command_paced": args.pace == "commands"}))
     try:
         proc = TwinProcess(cfg, robot=robot, task=task, q0=q0)
     except zenoh.ZError as e:
@@ -178,6 +187,7 @@ def run_twin_command(args: argparse.Namespace) -> int:
     doc = {
         "status": "ok",
         "mode": "lockstep" if args.lockstep else "real_time",
+        "pace": None if args.lockstep else ("commands" if cfg.command_paced else "wall"),
         "stopped_by": "signal" if stop.is_set() else "duration",
         "task": None if task is None else (task.name or task.mode),
         "support_friction": proc.twin.support_friction,
@@ -194,7 +204,7 @@ def run_twin_command(args: argparse.Namespace) -> int:
         sys.stdout.write(
             f"twin: {report.steps} steps, {report.sim_time_s:.3f} s simulated in "
             f"{report.wall_time_s:.3f} s (RTF {report.real_time_factor:.2f}, "
-            f"{report.late_steps} late)   lowcmd {c.lowcmd_received} ok / {c.lowcmd_bad_crc} "
+            f"{report.late_steps} late, {report.command_wait_s:.3f} s waiting for commands)   lowcmd {c.lowcmd_received} ok / {c.lowcmd_bad_crc} "
             f"bad CRC / {c.lowcmd_malformed} malformed   watchdog trips {c.watchdog_trips}   "
             f"lowstate {c.lowstate_published}   CAN rx {c.can_received} tx {c.can_sent} "
             f"unknown {c.can_unknown}   load {c.load_updates} ok / {c.load_rejected} rejected\n")

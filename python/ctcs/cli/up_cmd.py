@@ -29,6 +29,8 @@ from pathlib import Path
 from dataclasses import dataclass
 from typing import Any
 
+from ctcs.cli.twin_cmd import PACES
+
 log = logging.getLogger(__name__)
 
 _PR_SET_PDEATHSIG = 1
@@ -63,6 +65,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="set every staleness limit (bridges, controller, the twin's firmware) "
                    "to S seconds instead of the config's 50 ms: for the twin stack on a host "
                    "too small to keep 50 ms (2 cores stall the 500 Hz streams now and then)")
+    p.add_argument("--twin-pace", choices=PACES, default=None,
+                   help="with --twin: pace the twin by the wall clock alone or by the commands "
+                   "too (each physics step waits for a fresh LowCmd_; default: configs/onboard.yaml "
+                   "up.twin_pace)")
     p.add_argument("--json", action="store_true", help="print one JSON document on exit")
     p.set_defaults(func=run_up_command)
     return p
@@ -130,6 +136,7 @@ def _run_up(args: argparse.Namespace) -> int:
         lost = cfg.up.twin_go2_lost_command_s
         children.append(_Child("twin", _ctcs(
             "twin", "--zenoh-endpoint", endpoint, "--start-on-command", *can_args,
+            "--pace", args.twin_pace or cfg.up.twin_pace,
             *([] if lost is None else ["--go2-lost-command-s", repr(lost)]))))
     children.append(_Child("bridge-go2", _ctcs("bridge", "go2", *common, *conf)))
     children.append(_Child("bridge-nero", _ctcs("bridge", "nero", *common, *can_args, *conf)))

@@ -9,6 +9,7 @@ from typing import Any
 
 import yaml
 
+from ctcs.cli.twin_cmd import PACES as TWIN_PACES
 from ctcs.control.reference import SUPPORT_PLANES
 from ctcs.onboard.selection_worker import MAX_NICE
 from ctcs.paths import configs_dir
@@ -99,10 +100,12 @@ class ControllerSettings:
 @dataclass(frozen=True)
 class UpSettings:
     """``ctcs up``: SIGTERM → SIGKILL grace per child [s] and, with ``--twin``, the twin's
-    Go2 firmware watchdog [s] (None: the firmware model's own)."""
+    Go2 firmware watchdog [s] (None: the firmware model's own) and its pacing (one of
+    :data:`ctcs.cli.twin_cmd.PACES`, ``ctcs twin --pace``)."""
 
     stop_timeout_s: float
     twin_go2_lost_command_s: float | None
+    twin_pace: str
 
 
 @dataclass(frozen=True)
@@ -238,7 +241,7 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
         "selection", "apply_timeout_s", "remote_queue_size"})
     s = _section(c["selection"], "controller.selection",
                  {"method", "candidates_per_surface", "seed", "timeout_s", "nice"})
-    u = _section(top["up"], "up", {"stop_timeout_s", "twin_go2_lost_command_s"})
+    u = _section(top["up"], "up", {"stop_timeout_s", "twin_go2_lost_command_s", "twin_pace"})
     sel = SelectionSettings(method=str(s["method"]),
                             candidates_per_surface=_int(s, "candidates_per_surface",
                                                         "controller.selection", 1),
@@ -263,7 +266,8 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
         go2_bridge=dict(g), nero_bridge=dict(n), controller=ctl,
         up=UpSettings(_pos(u, "stop_timeout_s", "up"),
                       None if u["twin_go2_lost_command_s"] is None
-                      else _pos(u, "twin_go2_lost_command_s", "up")),
+                      else _pos(u, "twin_go2_lost_command_s", "up"),
+                      _choice(u, "twin_pace", "up", TWIN_PACES)),
         source_path=p)
     try:  # the firmware_bridge dataclasses validate the rest
         cfg.go2_bridge_config()

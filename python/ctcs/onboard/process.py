@@ -12,7 +12,9 @@ serves the remote API under ``ctcs/<robot>/``:
   reference without stopping; the ack carries the outcome), ``estop``, ``status``
   (published every ``status_period_s``, 20 Hz).
 
-Threads: the control loop (one thread, 500 Hz, paced to the wall clock); the status
+Threads: the control loop (one thread, 500 Hz: a tick on each new Go2 state, and at the
+latest one control period after the previous tick, so the loop runs on the state stream when
+it flows and on the wall clock when it does not — the watchdogs keep ticking); the status
 publisher; the remote server's worker (select/task requests, one at a time); zenoh's
 callback threads (latest state, estop flag). Selection runs in a child process
 (:class:`~ctcs.onboard.selection_worker.SelectionWorker`), so it never holds the control
@@ -154,6 +156,7 @@ class OnboardProcess:
             Go2Link.damping_command(config.go2_bridge["damping_kd_Nms_per_rad"]))
 
         self._lock = threading.Lock()
+        self._state_arrived = threading.Condition(self._lock)   # notified by _on_lowstate
         self._stop = threading.Event()
         self._go2: _Go2Sample | None = None
         self._nero: _NeroSample | None = None
@@ -225,6 +228,7 @@ class OnboardProcess:
         with self._lock:
             self._go2 = _Go2Sample(msg, time.monotonic())
             self._count["lowstate_received"] += 1
+            self._state_arrived.notify_all()
 
     def _on_nero_state(self, payload: bytes) -> None:
         try:
@@ -668,11 +672,24 @@ class OnboardProcess:
             with self._lock:
                 self._snapshot = snap
 
+    def _await_state(self, seen: _Go2Sample | None, deadline: float) -> _Go2Sample | None:
+        """Wait until a Go2 state other than ``seen`` arrives or the monotonic clock passes
+        ``deadline`` [s]; returns the newest state."""
+        with self._lock:
+            while self._go2 is seen and not self._stop.is_set():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._state_arrived.wait(left)
+            return self._go2
+
     def _control_loop(self) -> None:
         period = self.control_period_s
         next_t = time.monotonic()
+        seen: _Go2Sample | None = None
         k = 0
         while not self._stop.is_set():
+            seen = self._await_state(seen, next_t)
             now = time.monotonic()
             try:
                 self._tick(now, k)
@@ -683,18 +700,14 @@ class OnboardProcess:
                     self._estop_reason = "internal error in the control loop"
                     self._count["tick_errors"] += 1
             k += 1
-            took = time.monotonic() - now
-            next_t += period
-            late = time.monotonic() - next_t
+            done = time.monotonic()
             with self._lock:
                 self._loop["ticks"] = k
-                self._loop["max_tick_s"] = max(self._loop["max_tick_s"], took)
-                if late > 0:
+                self._loop["max_tick_s"] = max(self._loop["max_tick_s"], done - now)
+                if done > now + period:     # this tick alone took longer than a period
                     self._loop["late_ticks"] += 1
-            if late > 0.1:       # far behind (machine stalled): re-anchor the schedule
-                next_t = time.monotonic()
-            elif late < 0:
-                time.sleep(-late)
+            # the next tick: on the next state, at the latest one period after this one
+            next_t = now + period
 
     def _status_loop(self) -> None:
         period = self.settings.status_period_s

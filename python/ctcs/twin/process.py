@@ -69,6 +69,19 @@ the machine goes, deterministic given the inputs present at each boundary) and r
 wall time; a step finishing later is counted in ``late_steps`` and the next ones run
 without sleeping until back on schedule; more than ``max_lag_s`` behind, the clock is
 re-anchored (``clock_slips``) instead of racing to catch up).
+
+Command pacing (``TwinProcessConfig.command_paced``, real time only; ``ctcs twin --pace
+commands``): from the first valid ``LowCmd_`` on, after publishing the state of step k the
+twin also waits for a ``LowCmd_`` received after it before taking step k+1 — never longer than
+``command_wait_s`` of wall clock, and never faster than real time. A robot's physics do not
+wait; a twin on a host too small for the stack (2 cores, four 500 Hz processes) otherwise
+runs stretches of physics under a stale command whenever the controller or a bridge is
+descheduled, and what the tests then measure is the host, not the controller. With pacing
+the simulated clock slows instead (the real-time factor drops, the waits are counted in
+``command_waits``); every step is commanded by a command at most a tick or two behind its
+state, as on an unloaded machine. A wait in vain (the controller stopped) counts in
+``command_wait_timeouts`` and the twin steps on the wall clock alone, its firmware
+watchdog judging the silence as in plain real time, until commands come again.
 """
 
 from __future__ import annotations
@@ -295,6 +308,12 @@ class TwinProcessConfig:
     lowstate_period_steps: publish ``LowState_`` every this many physics steps (1: 500 Hz);
     truth_period_steps: publish the ground truth every this many physics steps (10: 50 Hz);
     max_lag_s: real-time mode re-anchors its clock when this far behind [s];
+    command_paced: real-time mode also waits, before each physics step, for a ``LowCmd_``
+    received since the previous step (the stack's lockstep over the wire: a starved
+    controller slows the simulated clock instead of leaving the physics uncommanded; see
+    "Command pacing" below); command_wait_s: the longest such wait [s of wall clock] (None: the
+    Go2 firmware's ``lost_command_s``); after a wait in vain the twin steps on the wall clock
+    alone, and its firmware watchdog judges the silence, until commands come again;
     lowcmd_key, lowstate_key, load_key, place_key, truth_key: zenoh keys; start_on_command: freeze
     the physics at q0 until the first valid ``LowCmd_``; go2, nero: firmware parameters;
     nero_emulator: CAN rates and tolerance (None: defaults, joint limits from the URDF).
@@ -308,6 +327,8 @@ class TwinProcessConfig:
     lowstate_period_steps: int = 1
     truth_period_steps: int = 10
     max_lag_s: float = 0.1
+    command_paced: bool = False
+    command_wait_s: float | None = None
     lowcmd_key: str = LOWCMD_KEY
     lowstate_key: str = LOWSTATE_KEY
     load_key: str = LOAD_KEY
@@ -335,6 +356,12 @@ class TwinProcessConfig:
             raise ValueError(f"max_lag_s must be > 0, got {self.max_lag_s}")
         if type(self.start_on_command) is not bool:
             raise ValueError(f"start_on_command must be a bool, got {self.start_on_command!r}")
+        if type(self.command_paced) is not bool:
+            raise ValueError(f"command_paced must be a bool, got {self.command_paced!r}")
+        if self.command_wait_s is not None and not (
+                isinstance(self.command_wait_s, (int, float))
+                and math.isfinite(self.command_wait_s) and self.command_wait_s > 0):
+            raise ValueError(f"command_wait_s must be None or > 0, got {self.command_wait_s!r}")
         for name in ("lowcmd_key", "lowstate_key", "load_key", "place_key", "truth_key"):
             key = getattr(self, name)
             if not isinstance(key, str) or not key or any(c in key for c in "*$?#"):
@@ -346,7 +373,8 @@ class TwinCounters:
     """Counters since the process started.
 
     steps, late_steps, clock_slips: physics steps; real-time steps finished after their
-    deadline; clock re-anchorings. lowcmd_received / lowcmd_bad_crc / lowcmd_malformed:
+    deadline; clock re-anchorings. command_waits, command_wait_timeouts: command-paced steps
+    that waited for their ``LowCmd_``; waits that ended without one. lowcmd_received / lowcmd_bad_crc / lowcmd_malformed:
     ``LowCmd_`` accepted / dropped for CRC / dropped otherwise (by codec error class in
     lowcmd_rejected_by_type). watchdog_trips: commanded → damping transitions;
     damping_steps: steps without a command in force. lowstate_published: ``LowState_``
@@ -361,6 +389,8 @@ class TwinCounters:
     steps: int = 0
     late_steps: int = 0
     clock_slips: int = 0
+    command_waits: int = 0
+    command_wait_timeouts: int = 0
     lowcmd_received: int = 0
     lowcmd_bad_crc: int = 0
     lowcmd_malformed: int = 0
@@ -394,13 +424,17 @@ class TwinRunReport:
 
     steps: physics steps taken; sim_time_s: their simulated time [s]; wall_time_s: the
     call's wall-clock time [s]; real_time_factor: sim / wall; paced: real-time mode;
-    late_steps, clock_slips: during this call; counters: cumulative, at the end."""
+    command_paced: each step waited for a fresh ``LowCmd_`` (:class:`TwinProcessConfig`);
+    command_wait_s: wall-clock time spent waiting for them [s]; late_steps, clock_slips:
+    during this call; counters: cumulative, at the end."""
 
     steps: int
     sim_time_s: float
     wall_time_s: float
     real_time_factor: float
     paced: bool
+    command_paced: bool
+    command_wait_s: float
     late_steps: int
     clock_slips: int
     counters: TwinCounters
@@ -488,6 +522,7 @@ class TwinProcess:
         self._paced = False                            # inside run(paced=True)
         self._commanded = False                        # a fresh command was in force last step
         self._lock = threading.Lock()
+        self._cmd_arrived = threading.Condition(self._lock)   # notified by _on_lowcmd
         self._pending_cmd: Go2MotorCommand | None = None
         self._pending_cmd_wall_s = -math.inf
         self._pending_load: np.ndarray | None = None
@@ -499,6 +534,7 @@ class TwinProcess:
         # written by the stepping thread only
         self._watchdog_trips = self._damping_steps = self._lowstate_published = 0
         self._late_steps = self._clock_slips = 0
+        self._command_waits = self._command_wait_timeouts = 0
         self._closed = False
 
         self._session = open_session(cfg.zenoh)
@@ -556,6 +592,7 @@ class TwinProcess:
             self._pending_cmd = cmd
             self._pending_cmd_wall_s = time.perf_counter()
             self._count["lowcmd_received"] += 1
+            self._cmd_arrived.notify_all()
 
     def _on_load(self, payload: bytes) -> None:
         try:
@@ -668,6 +705,8 @@ class TwinProcess:
         port = self._port
         return TwinCounters(
             steps=self._k, late_steps=self._late_steps, clock_slips=self._clock_slips,
+            command_waits=self._command_waits,
+            command_wait_timeouts=self._command_wait_timeouts,
             lowcmd_received=c.get("lowcmd_received", 0),
             lowcmd_bad_crc=c.get("lowcmd_bad_crc", 0),
             lowcmd_malformed=c.get("lowcmd_malformed", 0), lowcmd_rejected_by_type=rejected,
@@ -788,17 +827,39 @@ class TwinProcess:
             raise ValueError(f"duration_s must be >= 0, got {duration_s}")
         return self.run(duration_s=duration_s, paced=False)
 
+    def _await_command(self, stop_event: threading.Event | None,
+                       timeout_s: float) -> tuple[bool, float]:
+        """Wait up to timeout_s [s, wall clock] for a ``LowCmd_`` received since the last
+        step boundary; (one is pending, seconds waited). Returns early on ``stop_event``."""
+        with self._lock:
+            if self._pending_cmd is not None or timeout_s <= 0:
+                return self._pending_cmd is not None, 0.0
+            t0 = time.perf_counter()
+            end = t0 + timeout_s
+            while self._pending_cmd is None:
+                left = end - time.perf_counter()
+                if left <= 0 or (stop_event is not None and stop_event.is_set()):
+                    break
+                self._cmd_arrived.wait(min(left, 0.05))
+            return self._pending_cmd is not None, time.perf_counter() - t0
+
     def run(self, stop_event: threading.Event | None = None, duration_s: float | None = None,
             *, paced: bool = True) -> TwinRunReport:
         """Step until ``stop_event`` is set or ``duration_s`` [s] of simulated time have
-        passed (None: no limit); paced to the wall clock unless ``paced`` is False."""
+        passed (None: no limit); paced to the wall clock unless ``paced`` is False, and then
+        also to the commands if ``config.command_paced`` (module docstring)."""
         if duration_s is not None and not (math.isfinite(duration_s) and duration_s >= 0):
             raise ValueError(f"duration_s must be >= 0, got {duration_s}")
         n_max = None if duration_s is None else int(round(duration_s / self.dt_s))
         if n_max is None and stop_event is None:
             raise ValueError("run: give a stop_event or a duration_s")
+        cfg = self.config
+        command_paced = paced and cfg.command_paced
+        wait_s = cfg.go2.lost_command_s if cfg.command_wait_s is None else cfg.command_wait_s
+        unpaced_by_silence = False      # a wait ended in vain: wall clock alone until a command
         k0 = self._k
         late = slips = 0
+        waited_s = 0.0
         w0 = time.perf_counter()
         anchor_wall, anchor_k = w0, k0
         self._paced = paced
@@ -809,9 +870,32 @@ class TwinProcess:
                 self.step(1)
                 if not paced:
                     continue
+                waited = 0.0
+                if command_paced and self._cmd is not None:   # from the first command on
+                    # the wait for the command answering this state overlaps the sleep to the
+                    # next deadline; lateness it causes restarts the schedule, not counted late
+                    got, waited = self._await_command(stop_event,
+                                                      0.0 if unpaced_by_silence else wait_s)
+                    if stop_event is not None and stop_event.is_set():
+                        break
+                    if got:
+                        if unpaced_by_silence:
+                            log.info("LowCmd_ again at t = %.3f s: stepping on the commands",
+                                     self.time_s)
+                        unpaced_by_silence = False
+                        if waited > 0:
+                            self._command_waits += 1
+                    elif not unpaced_by_silence:
+                        unpaced_by_silence = True
+                        self._command_wait_timeouts += 1
+                        log.warning("no LowCmd_ for %.3f s of wall clock at t = %.3f s: stepping "
+                                    "on the wall clock alone", waited, self.time_s)
+                    waited_s += waited
                 deadline = anchor_wall + (self._k - anchor_k) * self.dt_s
                 now = time.perf_counter()
-                if now > deadline:
+                if now > deadline and waited > 0:
+                    anchor_wall, anchor_k = now, self._k
+                elif now > deadline:
                     late += 1
                     if now - deadline > self.config.max_lag_s:
                         slips += 1
@@ -827,10 +911,12 @@ class TwinProcess:
         sim = steps * self.dt_s
         report = TwinRunReport(steps=steps, sim_time_s=sim, wall_time_s=wall,
                                real_time_factor=sim / wall if wall > 0 else float("inf"),
-                               paced=paced, late_steps=late, clock_slips=slips,
+                               paced=paced, command_paced=command_paced,
+                               command_wait_s=waited_s, late_steps=late, clock_slips=slips,
                                counters=self.counters)
-        log.info("twin ran %d steps (%.3f s simulated) in %.3f s: RTF %.2f, %d late steps",
-                 steps, sim, wall, report.real_time_factor, late)
+        log.info("twin ran %d steps (%.3f s simulated) in %.3f s: RTF %.2f, %d late steps, "
+                 "%.3f s waiting for commands", steps, sim, wall, report.real_time_factor, late,
+                 waited_s)
         return report
 
     # ------------------------------------------------------------------ shutdown
