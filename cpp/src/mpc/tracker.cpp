@@ -487,7 +487,7 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
   ubox.tail(kNumMotors) = p.u_max;
 
   if (fresh_qp) qp.init(H, g, A, b, C, lo, up, lbox, ubox);
-  else qp.update(H, g, A, b, C, lo, up, lbox, ubox, true);
+  else qp.update(H, g, A, b, C, lo, up, lbox, ubox, false);
   qp.solve();
   const VectorXd z = qp.results.x;
   const auto qst = qp.results.info.status;
