@@ -16,17 +16,20 @@ from firmware_bridge.transports.can_transport import (
     open_bus,
 )
 from firmware_bridge.transports.zenoh_transport import (
+    CLOSE_TIMEOUT_S,
     BytesPublisher,
     BytesQueryable,
     BytesSubscriber,
     PendingQuery,
     ZenohConfig,
     ZenohConfigError,
+    close_within,
     open_session,
     wait_for_peers,
 )
 
 __all__ = [
+    "CLOSE_TIMEOUT_S",
     "STANDARD_ID_FILTERS",
     "BytesPublisher",
     "BytesQueryable",
@@ -37,6 +40,7 @@ __all__ = [
     "PendingQuery",
     "ZenohConfig",
     "ZenohConfigError",
+    "close_within",
     "open_bus",
     "open_session",
     "wait_for_peers",

@@ -211,6 +211,34 @@ def wait_for_peers(session: zenoh.Session, count: int = 1, timeout_s: float = 2.
         time.sleep(0.001)
 
 
+#: The longest a process waits on shutdown for its zenoh entities and session to close [s]
+#: (:func:`close_within`); below ``ctcs up``'s SIGTERM → SIGKILL grace (configs/onboard.yaml).
+CLOSE_TIMEOUT_S = 5.0
+
+
+def close_within(timeout_s: float, *closers: Callable[[], None]) -> bool:
+    """Call ``closers`` in order on a daemon thread and wait at most ``timeout_s`` [s] for
+    them; True if all returned (an exception is logged and the next closer still runs).
+
+    zenoh ≥ 1.8 makes ``undeclare()`` and ``Session.close()`` wait for callbacks in flight;
+    a teardown that never finishes must not keep a robot process alive after SIGTERM (the
+    caller then logs it and exits without waiting, e.g. ``os._exit``)."""
+    def run() -> None:
+        for close in closers:
+            try:
+                close()
+            except Exception:  # one failing closer must not skip the others
+                _log.exception("closing %r failed", close)
+
+    t = threading.Thread(target=run, name="zenoh-close", daemon=True)
+    t.start()
+    t.join(timeout_s)
+    if t.is_alive():
+        _log.error("zenoh teardown did not finish within %.1f s; exiting without it", timeout_s)
+        return False
+    return True
+
+
 def _wait(predicate: Callable[[], bool], timeout_s: float) -> bool:
     deadline = time.monotonic() + timeout_s
     while not predicate():

@@ -160,6 +160,29 @@ def test_queryable_replies_and_reports_callback_failures(zenoh_pair) -> None:
 # --- CAN config -------------------------------------------------------------------------
 
 
+def test_close_within_runs_every_closer_and_bounds_a_hung_one(zenoh_pair) -> None:
+    from firmware_bridge.transports import close_within
+
+    calls: list[str] = []
+
+    def failing() -> None:
+        calls.append("failing")
+        raise RuntimeError("boom")
+
+    assert close_within(2.0, failing, lambda: calls.append("next"))
+    assert calls == ["failing", "next"]          # an exception does not skip the next closer
+    a, b = zenoh_pair
+    sub = BytesSubscriber(b, "test/close_within", lambda p: None)
+    assert close_within(5.0, sub.close)          # a real undeclare finishes
+    release = threading.Event()
+    t0 = time.monotonic()
+    assert not close_within(0.2, lambda: release.wait(10.0), lambda: calls.append("after"))
+    assert time.monotonic() - t0 < 2.0           # a hung closer is not waited for
+    release.set()
+    time.sleep(0.1)
+    assert calls[-1] == "after"                  # ... and the rest still run once it returns
+
+
 def test_can_config_defaults_and_validation() -> None:
     assert CanConfig().channel == "can0"
     assert CanConfig(interface="virtual").channel == "nero"

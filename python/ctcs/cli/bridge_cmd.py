@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import signal
 import sys
 import threading
@@ -64,13 +65,21 @@ def install_stop_signals(stop: threading.Event) -> dict[int, Any]:
     return previous
 
 
+def exit_now(code: int) -> None:
+    """Flush stdout/stderr and end the process at once (after a teardown that did not finish:
+    interpreter shutdown would wait for it again)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def run_bridge_command(args: argparse.Namespace) -> int:
     """Handler of ``ctcs bridge``: 0 after a clean stop."""
     import can
     import zenoh
 
     from ctcs.onboard.config import load_onboard_config
-    from firmware_bridge.transports import CanPort, open_session
+    from firmware_bridge.transports import CLOSE_TIMEOUT_S, CanPort, close_within, open_session
 
     cfg = load_onboard_config(args.config)
     robot = args.robot or cfg.robot_id
@@ -85,11 +94,12 @@ def run_bridge_command(args: argparse.Namespace) -> int:
     stop = threading.Event()
     previous = install_stop_signals(stop)
     port = None
+    bridge: Any = None
     try:
         if args.which == "go2":
             from firmware_bridge.bridges.go2_bridge import Go2Bridge
 
-            bridge: Any = Go2Bridge(session, robot, cfg.go2_bridge_config())
+            bridge = Go2Bridge(session, robot, cfg.go2_bridge_config())
             where = f"rt/lowcmd, rt/lowstate <-> ctcs/{robot}/go2/*"
         else:
             from firmware_bridge.bridges.nero_bridge import NeroBridge
@@ -103,20 +113,17 @@ def run_bridge_command(args: argparse.Namespace) -> int:
             except (can.CanError, OSError, ImportError) as e:
                 raise BridgeCliError(f"CAN: cannot open the bus: {e}") from None
             bridge = NeroBridge(session, port, robot, cfg.nero_bridge_config())
+            port = None  # the bridge owns and closes it
             where = f"CAN {ccfg.interface} {ccfg.channel} <-> ctcs/{robot}/nero/*"
         log.info("bridge %s running (%s, zenoh %s); SIGINT/SIGTERM stops it", args.which, where,
                  list(zcfg.connect_endpoints))
-        try:
-            final = bridge.run(stop)
-        finally:
-            bridge.close()
-            port = None  # closed by the bridge
+        final = bridge.run(stop)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        if port is not None:
-            port.close()
-        session.close()
+        closers = [c for c in (None if bridge is None else bridge.close,
+                               None if port is None else port.close) if c is not None]
+        clean = close_within(CLOSE_TIMEOUT_S, *closers, session.close)
     doc = {"status": "ok", **final}
     c = final["counters"]
     log.info("bridge %s stopped: %s", args.which, json.dumps(c))
@@ -125,4 +132,6 @@ def run_bridge_command(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(f"bridge {args.which}: " + "   ".join(
             f"{k} {v}" for k, v in c.items() if not isinstance(v, dict)) + "\n")
+    if not clean:   # a zenoh teardown still running must not keep the process alive
+        exit_now(0)
     return 0
