@@ -43,6 +43,9 @@ struct Worker {
   lp::Solver solver;
   Kinematics kin;
   lp::LpProblem problem;
+  RowSource rows;           // of `problem`'s build
+  RowMask mask;             // idem
+  Eigen::VectorXd a_t;      // scratch of retarget
   lp::LpResult result;
   std::array<lp::Basis, 3> basis;
   std::array<bool, 3> have_basis{false, false, false};
@@ -113,6 +116,10 @@ BatchResult Evaluator::evaluate_impl(const BatchRequest& req, const OnOptimal* o
       for (int p = 0; p < out.num_phases; ++p) {
         const unsigned stance = req.phases[p];
         const bool trot = popcount4(stance) < 4;
+        // Shape of the LP assembled in w.problem for this candidate and phase (-1: none). T1
+        // and the wrench LPs share every row and column but t's, and so do the reach LPs:
+        // each of those after the first of its shape is retargeted, not rebuilt.
+        int built = -1;
         for (int l = 0; l < out.num_lps; ++l) {
           const LpSpec& spec = specs[l];
           const size_t idx = (static_cast<size_t>(i) * out.num_phases + p) * out.num_lps + l;
@@ -120,19 +127,28 @@ BatchResult Evaluator::evaluate_impl(const BatchRequest& req, const OnOptimal* o
                         out.status[(static_cast<size_t>(i) * out.num_phases + p) * out.num_lps] !=
                             static_cast<std::int8_t>(EvalStatus::kOptimal)))
             break;
-          RowMask mask;
-          const AssemblyStatus as =
-              w.wb.build(w.kin, req.task, sup, stance, trot, spec, mask, w.problem);
-          if (as != AssemblyStatus::kOk) {
-            out.status[idx] = static_cast<std::int8_t>(EvalStatus::kInfeasibleAtAssembly);
-            continue;
-          }
           const int sh = static_cast<int>(spec.shape());
-          const int n = w.problem.num_col(), m = w.problem.num_row();
-          if (!lp::validate(w.problem.view()).empty()) {
-            out.status[idx] = static_cast<std::int8_t>(EvalStatus::kInvalidData);
-            continue;
+          if (built == sh && spec.kind != LpKind::kMobility) {
+            if (!w.wb.retarget(w.kin, req.task, spec, w.rows, w.problem, w.a_t)) {
+              out.status[idx] = static_cast<std::int8_t>(EvalStatus::kInvalidData);
+              continue;
+            }
+          } else {
+            built = -1;
+            w.mask = RowMask{};
+            const AssemblyStatus as =
+                w.wb.build(w.kin, req.task, sup, stance, trot, spec, w.mask, w.problem, &w.rows);
+            if (as != AssemblyStatus::kOk) {
+              out.status[idx] = static_cast<std::int8_t>(EvalStatus::kInfeasibleAtAssembly);
+              continue;
+            }
+            if (!lp::validate(w.problem.view()).empty()) {
+              out.status[idx] = static_cast<std::int8_t>(EvalStatus::kInvalidData);
+              continue;
+            }
+            built = sh;
           }
+          const int n = w.problem.num_col(), m = w.problem.num_row();
           const lp::Basis* warm =
               w.have_basis[sh] && w.basis_n[sh] == n && w.basis_m[sh] == m ? &w.basis[sh] : nullptr;
           w.solver.solve(w.problem.view(), warm, w.result);
@@ -145,7 +161,7 @@ BatchResult Evaluator::evaluate_impl(const BatchRequest& req, const OnOptimal* o
           out.margin[idx] = w.result.margin;
           out.iterations[idx] = w.result.iterations;
           if (on_optimal && l > 0 && st == EvalStatus::kOptimal)
-            (*on_optimal)(i, p, l, mask, w.result, w.problem);
+            (*on_optimal)(i, p, l, w.mask, w.result, w.problem);
           if (w.result.status == lp::LpStatus::kOptimal) {
             w.basis[sh] = w.result.basis;
             w.have_basis[sh] = true;

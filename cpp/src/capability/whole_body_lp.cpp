@@ -489,4 +489,21 @@ void WholeBodyLp::t_column(const Kinematics& kin, const TaskData& task, const Lp
   }
 }
 
+bool WholeBodyLp::retarget(const Kinematics& kin, const TaskData& task, const LpSpec& spec,
+                           const RowSource& rows, lp::LpProblem& problem,
+                           Eigen::VectorXd& a_t) const {
+  if (spec.kind == LpKind::kMobility)
+    throw std::invalid_argument("retarget: mobility LPs need their own build");
+  const int m = problem.num_row(), t = problem.num_col() - 1;
+  if (static_cast<int>(rows.g_row.size()) != m || t < 0)
+    throw std::invalid_argument("retarget: row sources do not match the problem");
+  if (spec.kind == LpKind::kFeasibility) a_t.setZero(m);
+  else t_column(kin, task, spec, rows, a_t);
+  if (!a_t.allFinite()) return false;
+  problem.A.col(t) = a_t;
+  problem.c[t] = spec.kind == LpKind::kFeasibility ? 0.0 : -1.0;
+  problem.col_hi[t] = t_max(task, spec);
+  return true;
+}
+
 }  // namespace ctcs::capability

@@ -144,6 +144,14 @@ class WholeBodyLp {
   void t_column(const Kinematics& kin, const TaskData& task, const LpSpec& spec,
                 const RowSource& rows, Eigen::VectorXd& a_t) const;
 
+  /// Turn `problem`, assembled by build (with `rows`) for an LP of the same shape and stance
+  /// from the same kinematics, task and support, into the LP `spec` (T1, wrench or reach):
+  /// its t column, t's cost and t's cap are all that differ, so the result equals what build
+  /// would assemble for `spec`. Returns false (problem unchanged) if the new column is not
+  /// finite. Throws for mobility LPs (their t column moves the stance legs' rates).
+  bool retarget(const Kinematics& kin, const TaskData& task, const LpSpec& spec,
+                const RowSource& rows, lp::LpProblem& problem, Eigen::VectorXd& scratch) const;
+
   /// Cap of t for this LP [N scaled, m, m/s].
   double t_max(const TaskData& task, const LpSpec& spec) const;
 
