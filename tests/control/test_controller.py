@@ -81,6 +81,26 @@ def test_realtime_worker_hands_over_plans_and_counts_misses(robot, cfg):
         assert ctrl.plan.status != "hold" and ctrl.plan.t0_s == 0.0
 
 
+def test_clock_rate_stretches_the_wall_clock_deadline(robot, cfg):
+    """The deadline holds on the controller's clock: at rate r (controller-clock s per wall s)
+    a solve gets solve_deadline_s / r of wall clock, r clipped to [MIN_CLOCK_RATE, 1]."""
+    from ctcs.control.controller import MIN_CLOCK_RATE
+
+    base = cfg.loop.solve_deadline_s
+    with Controller(make_reference(robot.nominal_stand), mode="realtime") as ctrl:
+        assert ctrl.solve_deadline_s == base
+        ctrl.set_clock_rate(0.25)
+        assert ctrl.solve_deadline_s == pytest.approx(4 * base)
+        ctrl.set_clock_rate(3.0)                     # a twin catching up: never shorter
+        assert ctrl.solve_deadline_s == base
+        ctrl.set_clock_rate(1e-6)
+        assert ctrl.solve_deadline_s == pytest.approx(base / MIN_CLOCK_RATE)
+        for bad in (0.0, -1.0, math.nan, math.inf, "fast"):
+            with pytest.raises(ControllerError, match="clock rate"):
+                ctrl.set_clock_rate(bad)
+        assert ctrl.solve_deadline_s == pytest.approx(base / MIN_CLOCK_RATE)   # unchanged
+
+
 def test_prime_solves_the_first_plan_off_the_loop(robot, cfg):
     q0 = robot.nominal_stand
     ref = make_reference(q0)

@@ -12,6 +12,9 @@ at the control rate (500 Hz) with the measured state and returns the per-motor c
   a replan time that finds the worker still busy is counted as ``replans_skipped``. The first
   plan has no deadline (nothing earlier to keep): :meth:`Controller.prime` solves it on the
   caller's thread before the loop starts; without a prime the first ``step`` solves it.
+  The deadline holds on the controller's clock (the states' time stamps): when that clock runs
+  slower than the wall clock (a command-paced twin on a loaded host), :meth:`set_clock_rate`
+  stretches the wall-clock budget by the same factor; on the robot the rate is 1.
 
 Both modes call the same methods in the same order (observation → solve → hand the accepted
 plan to the tracker); only who waits differs.
@@ -33,6 +36,9 @@ from ctcs.control.config import ControllerConfig, default_controller_config
 log = logging.getLogger(__name__)
 
 MODES = ("lockstep", "realtime")
+#: Lowest controller-clock rate [s per s of wall clock] :meth:`Controller.set_clock_rate` takes
+#: (a solve's wall-clock budget is stretched at most 1 / MIN_CLOCK_RATE times).
+MIN_CLOCK_RATE = 0.05
 
 
 class ControllerError(ValueError):
@@ -76,7 +82,8 @@ class Controller:
         self.tracker = _core.mpc.Tracker(urdf, self.config.tracker_settings(self.robot, ground_mu))
         self._lock = threading.Lock()
         self._pending: Any | None = None   # plan handed over by the worker
-        self._request: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._request: tuple[float, np.ndarray, np.ndarray, float] | None = None
+        self._clock_rate = 1.0             # controller-clock s per wall s (set_clock_rate)
         self._wake = threading.Condition(self._lock)
         self._busy = False
         self._stop = False
@@ -121,6 +128,21 @@ class Controller:
         self._replans += 1
         self._solve_now(t_s, q, v, self.config.loop.lockstep_deadline_s)
         self._next_replan = t_s + self.config.loop.replan_period_s
+
+    def set_clock_rate(self, rate: float) -> None:
+        """Real time: the controller's clock (the t_s handed to :meth:`step`) advances ``rate``
+        seconds per second of wall clock. Each later solve gets the wall-clock deadline
+        ``loop.solve_deadline_s / rate``, so that a plan is due before the next replan on the
+        controller's clock, not on the wall clock. Clipped to [MIN_CLOCK_RATE, 1]; a
+        non-finite or non-positive rate raises ControllerError."""
+        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+            raise ControllerError(f"clock rate must be a finite number > 0, got {rate!r}")
+        self._clock_rate = min(1.0, max(MIN_CLOCK_RATE, float(rate)))
+
+    @property
+    def solve_deadline_s(self) -> float:
+        """The wall-clock budget [s] of the next real-time solve (see set_clock_rate)."""
+        return self.config.loop.solve_deadline_s / self._clock_rate
 
     def step(self, t_s: float, q: np.ndarray, v: np.ndarray, *, replan: bool = True):
         """One control tick at t_s [s] with q (nq,), v (nv,) → ``ctcs._core.mpc.MotorCommand``
@@ -247,7 +269,7 @@ class Controller:
             if self._busy or self._request is not None:
                 self._skipped += 1
                 return
-            self._request = (t_s, q.copy(), v.copy())
+            self._request = (t_s, q.copy(), v.copy(), self.solve_deadline_s)
             self._wake.notify_all()
 
     def _work(self) -> None:
@@ -256,13 +278,13 @@ class Controller:
                 self._wake.wait_for(lambda: self._stop or self._request is not None)
                 if self._stop:
                     return
-                t_s, q, v = self._request  # type: ignore[misc]
+                t_s, q, v, deadline_s = self._request  # type: ignore[misc]
                 self._request = None
                 self._busy = True
             try:
                 self.mpc.set_observation(t_s, q, v)
                 c0 = time.thread_time()
-                plan = self.mpc.solve(self.config.loop.solve_deadline_s)
+                plan = self.mpc.solve(deadline_s)
                 cpu = time.thread_time() - c0
                 accepted = self.mpc.plan
                 counts = (self.mpc.solves, self.mpc.deadline_misses, self.mpc.failures)

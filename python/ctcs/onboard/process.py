@@ -65,6 +65,9 @@ __all__ = ["OnboardProcess", "TWIN_LOAD_KEY", "TWIN_PLACE_KEY", "with_commanded_
 log = logging.getLogger(__name__)
 
 #: Twin-only keys (``ctcs twin``): the end-effector load and the placement.
+#: Window [s of wall clock] over which the controller's clock rate (Go2 ticks per wall second)
+#: is measured for :meth:`ctcs.control.Controller.set_clock_rate`.
+CLOCK_RATE_WINDOW_S = 0.5
 TWIN_LOAD_KEY = "ctcs/twin/load"
 TWIN_PLACE_KEY = "ctcs/twin/place"
 
@@ -184,7 +187,9 @@ class OnboardProcess:
         self._last_arm_s = -math.inf
         self._arm_cmd: tuple[np.ndarray, np.ndarray] | None = None  # last (q, q̇) sent, J1..J7
         self._loop = {"ticks": 0, "late_ticks": 0, "max_tick_s": 0.0,
-                      "max_command_gap_s": 0.0, "command_gaps_over_timeout": 0}
+                      "max_command_gap_s": 0.0, "command_gaps_over_timeout": 0,
+                      "clock_rate": 1.0}
+        self._rate_ref: tuple[int, float] | None = None   # (Go2 tick [ms], its receipt [s])
         self._last_lowcmd_s: float | None = None
         self._command_timeout_s = float(config.go2_bridge["command_timeout_s"])
 
@@ -460,6 +465,7 @@ class OnboardProcess:
         self._reference = self._stand_reference()
         self._controller = Controller(self._reference, mode="realtime", config=self.ctrl_config,
                                       robot=self.robot, ground_mu=self.scene.ground_mu)
+        self._controller.set_clock_rate(self._loop["clock_rate"])
         # the first plan now (the loop's clock starts at 0 with the first state)
         self._controller.prime(0.0, self.q_start, np.zeros(self.robot.nv))
 
@@ -508,6 +514,8 @@ class OnboardProcess:
                                   support_plane=self.settings.support_plane)
         ctrl = Controller(ref, mode="realtime", config=self.ctrl_config, robot=self.robot,
                           ground_mu=self.scene.ground_mu)
+        with self._lock:
+            ctrl.set_clock_rate(self._loop["clock_rate"])
         # The first (cold) plan is solved here, not in the control loop: from the stance the
         # twin is placed at, or on the robot from the current estimate, at rest.
         with self._lock:
@@ -660,6 +668,7 @@ class OnboardProcess:
             self._apply_switch(pending, now)
             if self._placing is not None:
                 return
+        self._update_clock_rate(go2)
         q, v = self.estimator.update(go2.msg, nero.q_rad, nero.dq_rad_s)
         cmd = self._controller.step(self._t_of(go2), *self._controller_state(q, v))
         self._send_command(cmd, now)
@@ -671,6 +680,24 @@ class OnboardProcess:
             snap = _finite_or_none(self._tracking_errors(q, cmd))
             with self._lock:
                 self._snapshot = snap
+
+    def _update_clock_rate(self, go2: _Go2Sample) -> None:
+        """Measure the controller's clock (the Go2 tick) against the wall clock (the states'
+        receipt) every CLOCK_RATE_WINDOW_S and hand the rate to the controller: below 1 when
+        a command-paced twin runs slower than real time, ~1 on the robot."""
+        tick, ref = int(go2.msg.tick), self._rate_ref
+        if ref is None or tick < ref[0]:
+            self._rate_ref = (tick, go2.stamp_s)
+            return
+        dwall = go2.stamp_s - ref[1]
+        if dwall < CLOCK_RATE_WINDOW_S:
+            return
+        self._rate_ref = (tick, go2.stamp_s)
+        rate = (tick - ref[0]) / 1000.0 / dwall
+        if rate > 0:
+            self._controller.set_clock_rate(rate)
+            with self._lock:
+                self._loop["clock_rate"] = round(rate, 4)
 
     def _await_state(self, seen: _Go2Sample | None, deadline: float) -> _Go2Sample | None:
         """Wait until a Go2 state other than ``seen`` arrives or the monotonic clock passes
