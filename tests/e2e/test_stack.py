@@ -4,7 +4,8 @@ test-chosen port) driven by a separate zenoh client, as a user would.
 
 The tests of this module share one stack and run in file order: select query → bad input
 → task (the robot takes the selected support and holds) → changed task (reselection) →
-estop → state stream cut (twin paused: watchdogs) → clean exit of every process.
+walking task (the trot along the support) → estop → state stream cut (twin paused:
+watchdogs) → clean exit of every process.
 
 Timing: nothing is asserted on durations; every wait has a generous timeout. The
 watchdog limits in the test config — the bridges', the controller's and the twin's Go2
@@ -55,6 +56,10 @@ TASK_A = "paper/sticking/5/20"
 # holds firmly; 13/20 (the load pointing away from the wall, 6-9 N on the plate) left the plate
 # touching in only 52 % of the samples on a slower host (2026-12-19, the bound is 60 %).
 TASK_B = "paper/sticking/2/20"
+# A walking task (0.1 m/s along the wall, 20 N down at the tool): the trot in the stack, with the
+# MPC's deadline on the controller's clock (docs/protocols.md §7). Measured on the slow 2-core
+# host: 3 of 3 runs walked at 0.11-0.12 m/s with the base at 0.27-0.29 m.
+TASK_WALK = "paper/walking/5/20"
 
 
 def _free_port(kind: int) -> int:
@@ -389,6 +394,34 @@ def test_changed_task_triggers_reselection(stack):
     assert st["task"]["ee_wrench"] == pytest.approx(list(preset(TASK_B).ee_wrench))
     assert st["reselection_s"]["count"] == 2
     _check_holding(stack, ack, 2.0)
+
+
+def test_walking_task_walks_along_its_support(stack):
+    """A walking task in the stack: reselected, placed, and over 2 s of simulated time the
+    twin's ground truth trots along the commanded base velocity without going down."""
+    import numpy as np
+    from ctcs.task import preset
+
+    task = preset(TASK_WALK)
+    ack = stack.put_task(TASK_WALK)
+    assert ack.ok, ack.document
+    _check_stance_taken(_tracking(stack, ack.result["task_seq"]), ack.result["surface"])
+    t0 = stack.truth.wait_sim(0.5, SIM_TIMEOUT_S)     # placement transient
+    stack.truth.wait_sim(2.0, SIM_TIMEOUT_S)
+    window = stack.truth.since(t0)
+    assert len(window) >= 10, len(window)
+    base = np.array([d["q"][:3] for d in window])
+    t = np.array([d["t_s"] for d in window])
+    v_req = np.asarray(task.base_velocity_mps)
+    along = (base[-1] - base[0]) @ v_req / np.linalg.norm(v_req)
+    speed = along / (t[-1] - t[0])
+    try:
+        assert base[:, 2].min() > 0.2, base[:, 2].min()            # still up
+        assert 0.5 * np.linalg.norm(v_req) < speed < 2.0 * np.linalg.norm(v_req), speed
+        st = stack.status.latest.status
+        assert st["mode"] == "tracking" and st["task_seq"] == ack.result["task_seq"], st
+    except AssertionError as e:
+        raise AssertionError(f"{e}\n--- the stack's log ---\n{stack.stderr_tail()}") from None
 
 
 def test_estop_stops_it(stack):
