@@ -420,6 +420,8 @@ def test_walking_task_walks_along_its_support(stack):
         assert 0.5 * np.linalg.norm(v_req) < speed < 2.0 * np.linalg.norm(v_req), speed
         st = stack.status.latest.status
         assert st["mode"] == "tracking" and st["task_seq"] == ack.result["task_seq"], st
+        # the estimate against the reference walking at the task's velocity (measured 7 mm)
+        assert st["tracking"]["base_position_error_m"] < 0.05, st["tracking"]
     except AssertionError as e:
         raise AssertionError(f"{e}\n--- the stack's log ---\n{stack.stderr_tail()}") from None
 

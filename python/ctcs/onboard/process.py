@@ -469,9 +469,13 @@ class OnboardProcess:
         # the first plan now (the loop's clock starts at 0 with the first state)
         self._controller.prime(0.0, self.q_start, np.zeros(self.robot.nv))
 
-    def _tracking_errors(self, q: np.ndarray, cmd: Any) -> dict[str, Any]:
+    def _tracking_errors(self, q: np.ndarray, cmd: Any, t_s: float) -> dict[str, Any]:
+        """Tracking errors of estimate q at controller time t_s [s] against the reference at
+        t_s: the base and the end-effector target move at the task's base velocity from the
+        reference's t_ref_s (walking; still in sticking tasks)."""
         ref = self._reference
         q_ref = np.asarray(ref.q_ref)
+        shift = np.asarray(ref.base_velocity_mps, dtype=float) * (t_s - float(ref.t_ref_s))
         ee = self.robot.frame_position(q, "ee")
         joints_err = (q[7:] - q_ref[7:])
         st = self._controller.stats
@@ -481,9 +485,10 @@ class OnboardProcess:
         return {
             "tracking": {
                 "base_height_m": float(q[2]),
-                "base_position_error_m": float(np.linalg.norm(q[:3] - q_ref[:3])),
+                "base_position_error_m": float(np.linalg.norm(q[:3] - q_ref[:3] - shift)),
                 "joint_rms_error_rad": float(np.sqrt(np.mean(joints_err ** 2))),
-                "ee_position_error_m": float(np.linalg.norm(ee - np.asarray(ref.ee_position_m))),
+                "ee_position_error_m": float(np.linalg.norm(ee - np.asarray(ref.ee_position_m)
+                                                            - shift)),
                 "stance": self.estimator.stance.tolist(),
                 "command_status": str(cmd.status),
             },
@@ -677,7 +682,7 @@ class OnboardProcess:
         with self._lock:
             self._q_est = q
         if tick_index % max(1, int(round(self.settings.status_period_s / self.control_period_s))) == 0:
-            snap = _finite_or_none(self._tracking_errors(q, cmd))
+            snap = _finite_or_none(self._tracking_errors(q, cmd, self._t_of(go2)))
             with self._lock:
                 self._snapshot = snap
 
