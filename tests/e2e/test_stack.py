@@ -44,7 +44,7 @@ import pytest
 #: Every staleness limit of the stack under test [s] (`ctcs up --watchdog-s`).
 WATCHDOG_S = 3.0
 #: The longest wall-clock wait for a stretch of simulated time [s] (the command-paced twin
-#: runs at 0.2-0.3 of real time on a 2-core host that the stack saturates).
+#: runs at ~0.3 of real time on a 2-core host that the stack saturates).
 SIM_TIMEOUT_S = 60.0
 
 TASK_A = "paper/sticking/5/20"

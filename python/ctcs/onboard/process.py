@@ -188,7 +188,11 @@ class OnboardProcess:
         self._arm_cmd: tuple[np.ndarray, np.ndarray] | None = None  # last (q, q̇) sent, J1..J7
         self._loop = {"ticks": 0, "late_ticks": 0, "max_tick_s": 0.0,
                       "max_command_gap_s": 0.0, "command_gaps_over_timeout": 0,
-                      "clock_rate": 1.0}
+                      "clock_rate": 1.0, "repeated_commands": 0}
+        # (state, controller, leg payload) of the last computed command: a tick without a new
+        # state repeats it
+        self._last_computed: tuple[_Go2Sample, Any, bytes] | None = None
+        self._snapshot_s = -math.inf     # when the tracking errors were last taken
         self._rate_ref: tuple[int, float] | None = None   # (Go2 tick [ms], its receipt [s])
         self._last_lowcmd_s: float | None = None
         self._command_timeout_s = float(config.go2_bridge["command_timeout_s"])
@@ -423,7 +427,8 @@ class OnboardProcess:
             log.warning("%.0f ms between two leg commands (the Go2 bridge damps after %.0f ms)",
                         1e3 * gap, 1e3 * self._command_timeout_s)
 
-    def _send_command(self, cmd: Any, now: float) -> None:
+    def _send_command(self, cmd: Any, now: float) -> bytes:
+        """Publish the legs' command (and the arm targets when due); returns the leg payload."""
         q = np.asarray(cmd.q_des)
         dq = np.asarray(cmd.qd_des)
         kp = np.asarray(cmd.kp)
@@ -435,10 +440,12 @@ class OnboardProcess:
         def wire(x: np.ndarray) -> list[float]:
             return x[legs][w].tolist()
 
-        self._put_lowcmd(encode_lowcmd_motors(wire(q), wire(dq), wire(kp), wire(kd), wire(tau)))
+        payload = encode_lowcmd_motors(wire(q), wire(dq), wire(kp), wire(kd), wire(tau))
+        self._put_lowcmd(payload)
         if now - self._last_arm_s >= self.settings.arm_command_period_s - 1e-9:
             self._last_arm_s = now
             self._nero_pub.put(encode_relay("targets", q_rad=q[self._arm_idx].tolist()))
+        return payload
 
     # ------------------------------------------------------------------ control loop
     @property
@@ -582,7 +589,7 @@ class OnboardProcess:
         return with_commanded_arm(q, v, self._arm_cmd, self.robot.arm_q_indices,
                                   self.robot.arm_v_indices)
 
-    def _tick(self, now: float, tick_index: int) -> None:
+    def _tick(self, now: float) -> None:
         with self._lock:
             go2, nero = self._go2, self._nero
             estop = self._estop
@@ -673,15 +680,24 @@ class OnboardProcess:
             self._apply_switch(pending, now)
             if self._placing is not None:
                 return
+        last = self._last_computed
+        if last is not None and last[0] is go2 and last[1] is self._controller:
+            # No new state since the last command: the controller would compute the same one
+            # (same state, same time stamp), so it is sent again without the computation.
+            self._put_lowcmd(last[2])
+            with self._lock:
+                self._loop["repeated_commands"] += 1
+            return
         self._update_clock_rate(go2)
         q, v = self.estimator.update(go2.msg, nero.q_rad, nero.dq_rad_s)
         cmd = self._controller.step(self._t_of(go2), *self._controller_state(q, v))
-        self._send_command(cmd, now)
+        self._last_computed = (go2, self._controller, self._send_command(cmd, now))
         self._arm_cmd = (np.asarray(cmd.q_des)[self._arm_idx].copy(),
                          np.asarray(cmd.qd_des)[self._arm_idx].copy())
         with self._lock:
             self._q_est = q
-        if tick_index % max(1, int(round(self.settings.status_period_s / self.control_period_s))) == 0:
+        if now - self._snapshot_s >= self.settings.status_period_s:
+            self._snapshot_s = now
             snap = _finite_or_none(self._tracking_errors(q, cmd, self._t_of(go2)))
             with self._lock:
                 self._snapshot = snap
@@ -724,7 +740,7 @@ class OnboardProcess:
             seen = self._await_state(seen, next_t)
             now = time.monotonic()
             try:
-                self._tick(now, k)
+                self._tick(now)
             except Exception:
                 log.exception("control tick failed: e-stop")
                 with self._lock:
