@@ -72,8 +72,9 @@ re-anchored (``clock_slips``) instead of racing to catch up).
 
 Command pacing (``TwinProcessConfig.command_paced``, real time only; ``ctcs twin --pace
 commands``): from the first valid ``LowCmd_`` on, after publishing the state of step k the
-twin also waits for a ``LowCmd_`` received after it before taking step k+1 — never longer than
-``command_wait_s`` of wall clock, and never faster than real time. A robot's physics do not
+twin also waits, before taking step k+1, for a ``LowCmd_`` received since the boundary of step
+k (the one step k applied has been consumed) — never longer than ``command_wait_s`` of wall
+clock, and never faster than real time. A robot's physics do not
 wait; a twin on a host too small for the stack (2 cores, four 500 Hz processes) otherwise
 runs stretches of physics under a stale command whenever the controller or a bridge is
 descheduled, and what the tests then measure is the host, not the controller. With pacing
@@ -374,7 +375,8 @@ class TwinCounters:
 
     steps, late_steps, clock_slips: physics steps; real-time steps finished after their
     deadline; clock re-anchorings. command_waits, command_wait_timeouts: command-paced steps
-    that waited for their ``LowCmd_``; waits that ended without one. lowcmd_received / lowcmd_bad_crc / lowcmd_malformed:
+    that waited for their ``LowCmd_``; waits that ended without one. lowcmd_received /
+    lowcmd_bad_crc / lowcmd_malformed:
     ``LowCmd_`` accepted / dropped for CRC / dropped otherwise (by codec error class in
     lowcmd_rejected_by_type). watchdog_trips: commanded → damping transitions;
     damping_steps: steps without a command in force. lowstate_published: ``LowState_``
