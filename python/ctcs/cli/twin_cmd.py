@@ -204,7 +204,8 @@ def run_twin_command(args: argparse.Namespace) -> int:
         sys.stdout.write(
             f"twin: {report.steps} steps, {report.sim_time_s:.3f} s simulated in "
             f"{report.wall_time_s:.3f} s (RTF {report.real_time_factor:.2f}, "
-            f"{report.late_steps} late, {report.command_wait_s:.3f} s waiting for commands)   lowcmd {c.lowcmd_received} ok / {c.lowcmd_bad_crc} "
+            f"{report.late_steps} late, {report.command_wait_s:.3f} s waiting for commands)   "
+            f"lowcmd {c.lowcmd_received} ok / {c.lowcmd_bad_crc} "
             f"bad CRC / {c.lowcmd_malformed} malformed   watchdog trips {c.watchdog_trips}   "
             f"lowstate {c.lowstate_published}   CAN rx {c.can_received} tx {c.can_sent} "
             f"unknown {c.can_unknown}   load {c.load_updates} ok / {c.load_rejected} rejected\n")
