@@ -75,7 +75,11 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("ee_position_m", &Reference::ee_position_m, "p_e^d at t_ref_s, world (3,) [m]")
       .def_readwrite("ee_wrench", &Reference::ee_wrench, "w_e^d applied TO the EE, world (6,) [N, N·m]")
       .def_readwrite("gait", &Reference::gait)
-      .def_readwrite("support", &Reference::support);
+      .def_readwrite("support", &Reference::support)
+      .def("base_position_at", &Reference::base_position_at, py::arg("t_s"),
+           "base position target at t_s [s]: q_ref's moved at base_velocity_mps from t_ref_s (3,) [m]")
+      .def("ee_position_at", &Reference::ee_position_at, py::arg("t_s"),
+           "end-effector target at t_s [s]: ee_position_m moved with the base (3,) [m]");
 
   py::class_<MpcSettings> ms(mm, "MpcSettings", "MPC settings (configs/controller.yaml, section mpc)");
   ms.def(py::init<>())

@@ -26,6 +26,7 @@ held the 20 N wall stance 9.8 cm off its candidate after 2 s.)
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -335,13 +336,30 @@ def _check_stance_taken(st: dict, surface: str) -> None:
     assert tr["base_position_error_m"] < 0.03, tr      # at the selected stance (estimate)
 
 
+@contextlib.contextmanager
+def _with_stack_log(stack):
+    """A failed assertion inside carries the tail of the stack's log."""
+    try:
+        yield
+    except AssertionError as e:
+        raise AssertionError(f"{e}\n--- the stack's log ---\n{stack.stderr_tail()}") from None
+
+
+def _truth_window(stack, hold_s: float) -> list[dict]:
+    """The twin's ground truth over hold_s of simulated time, after a 0.5 s placement
+    transient."""
+    t0 = stack.truth.wait_sim(0.5, SIM_TIMEOUT_S)
+    stack.truth.wait_sim(hold_s, SIM_TIMEOUT_S)
+    window = stack.truth.since(t0)
+    assert len(window) >= 10, len(window)
+    return window
+
+
 def _check_holding(stack, ack, hold_s: float) -> None:
     """Over hold_s of simulated time the twin's ground truth stays at the selected stance,
     leaning on the selected support, without sinking; status keeps flowing meanwhile."""
-    try:
+    with _with_stack_log(stack):
         _check_holding_inner(stack, ack, hold_s)
-    except AssertionError as e:
-        raise AssertionError(f"{e}\n--- the stack's log ---\n{stack.stderr_tail()}") from None
 
 
 def _check_holding_inner(stack, ack, hold_s: float) -> None:
@@ -350,15 +368,12 @@ def _check_holding_inner(stack, ack, hold_s: float) -> None:
     surface, seq = ack.result["surface"], ack.result["task_seq"]
     q_c = np.array(ack.result["q"])
     seq0 = stack.status.latest.seq
-    t0 = stack.truth.wait_sim(0.5, SIM_TIMEOUT_S)     # placement transient
-    stack.truth.wait_sim(hold_s, SIM_TIMEOUT_S)
+    window = _truth_window(stack, hold_s)
     st = stack.status.latest
     assert st.seq > seq0 + 5                          # status kept flowing
     s = st.status
     assert s["mode"] == "tracking" and s["surface"] == surface and s["task_seq"] == seq, s
     assert s["solve"]["solves"] > 0 and s["watchdog"]["state_fresh"], s
-    window = stack.truth.since(t0)
-    assert len(window) >= 10, len(window)
     base = np.array([d["q"][:3] for d in window])
     err = np.linalg.norm(base - q_c[:3], axis=1)
     # Measured on a loaded 2-core machine: ≤ 5 mm from the candidate, ≤ 2 mm of height drift
@@ -406,24 +421,19 @@ def test_walking_task_walks_along_its_support(stack):
     ack = stack.put_task(TASK_WALK)
     assert ack.ok, ack.document
     _check_stance_taken(_tracking(stack, ack.result["task_seq"]), ack.result["surface"])
-    t0 = stack.truth.wait_sim(0.5, SIM_TIMEOUT_S)     # placement transient
-    stack.truth.wait_sim(2.0, SIM_TIMEOUT_S)
-    window = stack.truth.since(t0)
-    assert len(window) >= 10, len(window)
+    window = _truth_window(stack, 2.0)
     base = np.array([d["q"][:3] for d in window])
     t = np.array([d["t_s"] for d in window])
     v_req = np.asarray(task.base_velocity_mps)
     along = (base[-1] - base[0]) @ v_req / np.linalg.norm(v_req)
     speed = along / (t[-1] - t[0])
-    try:
+    with _with_stack_log(stack):
         assert base[:, 2].min() > 0.2, base[:, 2].min()            # still up
         assert 0.5 * np.linalg.norm(v_req) < speed < 2.0 * np.linalg.norm(v_req), speed
         st = stack.status.latest.status
         assert st["mode"] == "tracking" and st["task_seq"] == ack.result["task_seq"], st
         # the estimate against the reference walking at the task's velocity (measured 7 mm)
         assert st["tracking"]["base_position_error_m"] < 0.05, st["tracking"]
-    except AssertionError as e:
-        raise AssertionError(f"{e}\n--- the stack's log ---\n{stack.stderr_tail()}") from None
 
 
 def test_estop_stops_it(stack):

@@ -581,11 +581,11 @@ void Mpc::Impl::prepare() {
   const double dt = s.dt_s;
   for (int k = 0; k <= N; ++k) {
     stance[k] = ref.gait.stance(t_obs + k * dt);
-    const double tau = t_obs + k * dt - ref.t_ref_s;
+    const double t = t_obs + k * dt;
     VectorXd qr = ref.q_ref;
-    qr.head<3>() += ref.base_velocity_mps * tau;
+    qr.head<3>() = ref.base_position_at(t);
     dref[k] = pinocchio::difference(model, q_obs, qr);
-    pe_ref[k] = ref.ee_position_m + ref.base_velocity_mps * tau;
+    pe_ref[k] = ref.ee_position_at(t);
   }
   for (int k = 0; k < N; ++k) beta_ref[k] = static_betas(stance[k]);
   xl = VectorXd::Constant(n, -kInf);

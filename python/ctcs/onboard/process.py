@@ -482,7 +482,6 @@ class OnboardProcess:
         reference's t_ref_s (walking; still in sticking tasks)."""
         ref = self._reference
         q_ref = np.asarray(ref.q_ref)
-        shift = np.asarray(ref.base_velocity_mps, dtype=float) * (t_s - float(ref.t_ref_s))
         ee = self.robot.frame_position(q, "ee")
         joints_err = (q[7:] - q_ref[7:])
         st = self._controller.stats
@@ -492,10 +491,9 @@ class OnboardProcess:
         return {
             "tracking": {
                 "base_height_m": float(q[2]),
-                "base_position_error_m": float(np.linalg.norm(q[:3] - q_ref[:3] - shift)),
+                "base_position_error_m": float(np.linalg.norm(q[:3] - ref.base_position_at(t_s))),
                 "joint_rms_error_rad": float(np.sqrt(np.mean(joints_err ** 2))),
-                "ee_position_error_m": float(np.linalg.norm(ee - np.asarray(ref.ee_position_m)
-                                                            - shift)),
+                "ee_position_error_m": float(np.linalg.norm(ee - ref.ee_position_at(t_s))),
                 "stance": self.estimator.stance.tolist(),
                 "command_status": str(cmd.status),
             },

@@ -279,8 +279,6 @@ class ClosedLoop:
         dt = m.opt.timestep
         n = int(round(T / dt))
         task = self.task
-        v_ref = np.asarray(self.reference.base_velocity_mps, dtype=float)
-        pe0 = np.asarray(self.reference.ee_position_m, dtype=float)
         lim = tm.torque_limit_Nm
         jq, jv, act = tm.joint_qpos_adr, tm.joint_dof_adr, tm.actuator_ids
         z0 = float(d.qpos[tm.base_qpos_adr + 2])
@@ -308,7 +306,7 @@ class ClosedLoop:
             self.t_s = self.ticks * dt
             ts[k] = self.t_s
             rec["pe"][k] = d.site_xpos[tm.ee_site_id]
-            rec["pr"][k] = pe0 + v_ref * (self.t_s - self.reference.t_ref_s)
+            rec["pr"][k] = self.reference.ee_position_at(self.t_s)
             rec["wm"][k] = tm.measured_ee_wrench(d)
             rec["wp"][k] = np.asarray(ctrl.tracker.last_qp.ee_wrench)
             rec["pb"][k] = d.qpos[tm.base_qpos_adr:tm.base_qpos_adr + 3]

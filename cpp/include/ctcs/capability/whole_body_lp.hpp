@@ -150,7 +150,7 @@ class WholeBodyLp {
   /// would assemble for `spec`. Returns false (problem unchanged) if the new column is not
   /// finite. Throws for mobility LPs (their t column moves the stance legs' rates).
   bool retarget(const Kinematics& kin, const TaskData& task, const LpSpec& spec,
-                const RowSource& rows, lp::LpProblem& problem, Eigen::VectorXd& scratch) const;
+                const RowSource& rows, lp::LpProblem& problem, Eigen::VectorXd& a_t) const;
 
   /// Cap of t for this LP [N scaled, m, m/s].
   double t_max(const TaskData& task, const LpSpec& spec) const;

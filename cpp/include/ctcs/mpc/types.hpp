@@ -81,6 +81,15 @@ struct Reference {
   Vector6d ee_wrench = Vector6d::Zero();       ///< w_e^d applied TO the EE, world [N, N·m]
   GaitSchedule gait;                           ///< contact schedule of the feet
   SupportContact support;                      ///< plate contact (or none)
+
+  /// Base position target at t_s [s]: q_ref's, moved at base_velocity_mps from t_ref_s [m].
+  Eigen::Vector3d base_position_at(double t_s) const {
+    return q_ref.head<3>() + base_velocity_mps * (t_s - t_ref_s);
+  }
+  /// End-effector target at t_s [s]: ee_position_m moved with the base [m].
+  Eigen::Vector3d ee_position_at(double t_s) const {
+    return ee_position_m + base_velocity_mps * (t_s - t_ref_s);
+  }
 };
 
 // ---------------------------------------------------------------------------------------------
