@@ -47,9 +47,16 @@ struct Worker {
   RowMask mask;             // idem
   Eigen::VectorXd a_t;      // scratch of retarget
   lp::LpResult result;
-  std::array<lp::Basis, 3> basis;
-  std::array<bool, 3> have_basis{false, false, false};
-  std::array<int, 3> basis_n{0, 0, 0}, basis_m{0, 0, 0};
+  // Warm starts. T1 starts from the previous candidate's T1 basis (same shape, new data).
+  // Every directional LP of a phase starts from that phase's T1 vertex, t = 0 (feasible for
+  // all of them): the wrench LPs from T1's basis itself, the reach and mobility LPs from
+  // its image in their shape (map_static_basis), made once per shape and phase.
+  lp::Basis t1_prev;           // the last optimal T1 basis, any candidate
+  int t1_prev_n = 0, t1_prev_m = 0;
+  lp::Basis t1;                // this phase's optimal T1 basis, t at its lower bound
+  RowSource t1_rows;           // its row sources
+  std::array<lp::Basis, 3> start;     // per shape: this phase's start basis
+  std::array<bool, 3> have_start{false, false, false};
 };
 
 /// L = cᵀx − Σ_r y_r (A_r x − b_r), the active bound of row r chosen by the sign of its dual
@@ -120,6 +127,7 @@ BatchResult Evaluator::evaluate_impl(const BatchRequest& req, const OnOptimal* o
         // and the wrench LPs share every row and column but t's, and so do the reach LPs:
         // each of those after the first of its shape is retargeted, not rebuilt.
         int built = -1;
+        w.have_start.fill(false);
         for (int l = 0; l < out.num_lps; ++l) {
           const LpSpec& spec = specs[l];
           const size_t idx = (static_cast<size_t>(i) * out.num_phases + p) * out.num_lps + l;
@@ -149,8 +157,16 @@ BatchResult Evaluator::evaluate_impl(const BatchRequest& req, const OnOptimal* o
             built = sh;
           }
           const int n = w.problem.num_col(), m = w.problem.num_row();
-          const lp::Basis* warm =
-              w.have_basis[sh] && w.basis_n[sh] == n && w.basis_m[sh] == m ? &w.basis[sh] : nullptr;
+          const lp::Basis* warm = nullptr;
+          if (l == 0) {
+            if (w.t1_prev_n == n && w.t1_prev_m == m) warm = &w.t1_prev;
+          } else {
+            if (!w.have_start[sh]) {  // T1 was optimal: its vertex starts this shape
+              map_static_basis(w.t1_rows, w.t1, w.rows, w.problem, w.start[sh]);
+              w.have_start[sh] = true;
+            }
+            warm = &w.start[sh];
+          }
           w.solver.solve(w.problem.view(), warm, w.result);
           ++my_solves;
           const double t = w.result.x.size() ? w.result.x[n - 1] : 0.0;
@@ -162,12 +178,13 @@ BatchResult Evaluator::evaluate_impl(const BatchRequest& req, const OnOptimal* o
           out.iterations[idx] = w.result.iterations;
           if (on_optimal && l > 0 && st == EvalStatus::kOptimal)
             (*on_optimal)(i, p, l, w.mask, w.result, w.problem);
-          if (w.result.status == lp::LpStatus::kOptimal) {
-            w.basis[sh] = w.result.basis;
-            w.have_basis[sh] = true;
-            w.basis_n[sh] = n;
-            w.basis_m[sh] = m;
-            // T1's basis seeds the wrench LPs (same shape).
+          if (l == 0 && w.result.status == lp::LpStatus::kOptimal) {
+            w.t1_prev = w.result.basis;
+            w.t1_prev_n = n;
+            w.t1_prev_m = m;
+            w.t1 = w.result.basis;
+            w.t1.col_status[n - 1] = lp::BasisStatus::kLower;  // t = 0, free to grow
+            w.t1_rows = w.rows;
           }
         }
       }

@@ -20,6 +20,9 @@ constexpr double kInf = lp::kInf;
 constexpr int kFootCols = 5;
 constexpr double kOmegaBound_radps = 10.0;  // |ω| per axis in reach LPs (never binding in practice)
 constexpr double kRateBoundSlack = 1e-4;     // relative slack of the arm rate column bounds (see build)
+// RowSource::key ranges, one per kind of row (joint-indexed kinds leave room for every joint).
+constexpr int kKeyBase = 0, kKeyEndEffector = 6, kKeyFriction = 9, kKeySupportCap = 17,
+              kKeyTorque = 18, kKeyPosition = kKeyTorque + 2 * 64, kKeyCount = kKeyPosition + 64;
 
 /// Charnes-style generic rhs slack of row k of the perturbed sequence (base rows k = 0…5,
 /// then the envelope rows): rhs_perturbation · (1 + frac(k·ψ)), ψ = plastic-number conjugate,
@@ -359,7 +362,11 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
     rows->g_row.assign(m, -1);
     rows->g_coef.assign(m, 0.0);
     rows->reach_axis.assign(m, -1);
+    rows->key.assign(m, -1);
   }
+  auto key = [&](int row, int k) {
+    if (rows) rows->key[row] = k;
+  };
   auto source = [&](int row, int g_row, double g_coef) {
     if (!rows) return;
     rows->g_row[row] = g_row;
@@ -373,6 +380,7 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
   for (int b = 0; b < 6; ++b, ++r) {
     out.A.row(r) = G.row(b);
     source(r, b, 1.0);
+    key(r, kKeyBase + b);
     const double delta = generic_slack(limits_.rhs_perturbation_N, b);
     out.row_lo[r] = out.row_hi[r] = kin.g[b] - tau_task[b] + delta;
   }
@@ -400,6 +408,7 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
       }
       out.A(r, t_col) = -d_reach[a] / task.tau_s;
       if (rows) rows->reach_axis[r] = a;
+      key(r, kKeyEndEffector + a);
       out.row_lo[r] = out.row_hi[r] = rhs[a];
     }
   }
@@ -408,6 +417,7 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
     if (foot_col[i] < 0) continue;
     const int k = foot_col[i];
     for (int tdir = 0; tdir < 2; ++tdir, ++r) {
+      key(r, kKeyFriction + 2 * i + tdir);
       out.A(r, k + 2 * tdir) = 1.0;
       out.A(r, k + 2 * tdir + 1) = 1.0;
       out.A(r, k + 4) = -mu_g;
@@ -416,6 +426,7 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
     }
   }
   if (support.present && !sliding) {  // normal force bound: Σβ ≤ f_max
+    key(r, kKeySupportCap);
     out.A.block(r, sup_col, 1, 4).setOnes();
     out.row_lo[r] = -kInf;
     out.row_hi[r] = limits_.support_force_max_N;
@@ -436,11 +447,13 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
       // +u: −G_j x ≤ cap − u0;  −u: G_j x ≤ cap + u0
       out.A.row(r) = -Gj;
       source(r, 6 + k, -1.0);
+      key(r, kKeyTorque + 2 * k);
       out.row_lo[r] = -kInf;
       out.row_hi[r] = cap - u0[k] + env_slack();
       ++r;
       out.A.row(r) = Gj;
       source(r, 6 + k, 1.0);
+      key(r, kKeyTorque + 2 * k + 1);
       out.row_lo[r] = -kInf;
       out.row_hi[r] = cap + u0[k] + env_slack();
       ++r;
@@ -452,12 +465,14 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
         for (int s2 : {1, -1}) {
           out.A.row(r) = -s1 * Gj + s2 * cgain * Q.row(k);
           source(r, 6 + k, -s1);
+          key(r, kKeyTorque + 2 * k + (s1 > 0 ? 0 : 1));
           out.row_lo[r] = -kInf;
           out.row_hi[r] = u_max_[k] - s1 * u0[k] - s2 * cgain * qd0[k] + env_slack();
           ++r;
         }
     }
     if (mask.position_rows[k]) {
+      key(r, kKeyPosition + k);
       out.A.row(r) = Q.row(k);
       const bool low = mask.position_rows[k] & 1, high = mask.position_rows[k] & 2;
       out.row_lo[r] = low ? (q_lo_[k] - kin.q[k + 7]) / task.tau_s - qd0[k] : -kInf;
@@ -504,6 +519,36 @@ bool WholeBodyLp::retarget(const Kinematics& kin, const TaskData& task, const Lp
   problem.c[t] = spec.kind == LpKind::kFeasibility ? 0.0 : -1.0;
   problem.col_hi[t] = t_max(task, spec);
   return true;
+}
+
+void map_static_basis(const RowSource& from_rows, const lp::Basis& from, const RowSource& to_rows,
+                      const lp::LpProblem& to, lp::Basis& out) {
+  const int n_static = static_cast<int>(from.col_status.size()) - 1;  // t excluded
+  const int n = to.num_col(), m = to.num_row();
+  if (n_static < 0 || n_static >= n || from_rows.key.size() != from.row_status.size() ||
+      static_cast<int>(to_rows.key.size()) != m)
+    throw std::invalid_argument("map_static_basis: bases and row sources do not match");
+  out.col_status.resize(n);
+  out.row_status.assign(m, lp::BasisStatus::kBasic);
+  for (int j = 0; j < n_static; ++j) out.col_status[j] = from.col_status[j];
+  for (int j = n_static; j < n; ++j) out.col_status[j] = lp::BasisStatus::kLower;
+  // Per key, the rows of `to` tightest at their upper and at their lower bound.
+  std::array<int, kKeyCount> upper, lower;
+  upper.fill(-1);
+  lower.fill(-1);
+  for (int r = 0; r < m; ++r) {
+    const int k = to_rows.key[r];
+    if (k < 0 || k >= kKeyCount) continue;
+    if (upper[k] < 0 || to.row_hi[r] < to.row_hi[upper[k]]) upper[k] = r;
+    if (lower[k] < 0 || to.row_lo[r] > to.row_lo[lower[k]]) lower[k] = r;
+  }
+  for (std::size_t r = 0; r < from.row_status.size(); ++r) {
+    const lp::BasisStatus s = from.row_status[r];
+    const int k = from_rows.key[r];
+    if (s == lp::BasisStatus::kBasic || k < 0 || k >= kKeyCount) continue;
+    const int target = s == lp::BasisStatus::kUpper ? upper[k] : lower[k];
+    if (target >= 0) out.row_status[target] = s;
+  }
 }
 
 }  // namespace ctcs::capability

@@ -115,7 +115,23 @@ struct RowSource {
   std::vector<int> g_row;       ///< row of G read by row r, or −1
   std::vector<double> g_coef;   ///< its coefficient
   std::vector<int> reach_axis;  ///< end-effector velocity axis of row r (reach LPs), or −1
+  /// Which constraint row r is, the same across shapes: base row b, end-effector row a,
+  /// friction facet (foot, tangent), support force cap, torque bound (joint, sign of u) or
+  /// position horizon (joint). A torque bound of a joint that moves in this LP has two rows
+  /// (the sign of its rate), which share the key: at zero rates they are the same bound on
+  /// the forces, up to their generic slack.
+  std::vector<int> key;
 };
+
+/// A starting basis for an LP of another shape (reach or mobility, or a wrench LP), built from
+/// the same kinematics, task, support and stance as the static LP whose basis is `from`: the
+/// static LP's vertex, with every column the other LP adds at its lower bound (zero arm and
+/// base rates) and t at 0. That vertex is feasible for every directional LP of the phase
+/// (t = 0 with zero added rates is T1's point), so their simplex needs no phase 1. The static
+/// columns are the first `from` has (t excluded); each active static row activates the row of
+/// `to` with its key that is tightest in the active direction. Sizes of out follow `to`.
+void map_static_basis(const RowSource& from_rows, const lp::Basis& from, const RowSource& to_rows,
+                      const lp::LpProblem& to, lp::Basis& out);
 
 /// Status of an assembled LP: kOk, or infeasible already at assembly (a joint whose required
 /// rate alone breaks its speed–torque envelope or its position horizon).
