@@ -135,6 +135,7 @@ void bind_capability(py::module_& m) {
             d["value"] = as_array(std::move(r.value), shape);
             d["margin"] = as_array(std::move(r.margin), shape);
             d["iterations"] = as_array(std::move(r.iterations), shape);
+            d["phase1_iterations"] = as_array(std::move(r.phase1_iterations), shape);
             d["lp_solves"] = r.lp_solves;
             d["seconds"] = r.seconds;
             return d;
@@ -144,7 +145,7 @@ void bind_capability(py::module_& m) {
           py::arg("base_velocity"), py::arg("R_T"), py::arg("ell_w_m"), py::arg("tau_s"),
           py::arg("phases"), py::arg("screen_only") = false, py::arg("threads") = 2,
           "Exact evaluation of N candidates: arrays (N, phases, LPs) of status, reserve t, margin, "
-          "iterations (GIL released, multi-threaded)")
+          "iterations, phase-1 iterations (GIL released, multi-threaded)")
       .def(
           "gradients",
           [](const capability::Evaluator& e,

@@ -23,6 +23,7 @@ import pytest
 from highs_reference import ReferenceSolution, StatusClass, kkt_residuals, solve_highs
 
 from ctcs.capability import EvalStatus, LpKind, LpSpec
+from ctcs.selection.context import Condition, make_candidates
 from ctcs.task import TaskSpec, preset
 
 _PRESETS = (
@@ -204,3 +205,21 @@ def test_batch_evaluate_agrees_with_solve_one(evaluator, candidates):
                                                                       abs=1e-9)
                         else:
                             assert ev.value[i, p, l] == 0.0
+
+
+@pytest.mark.parametrize("name", ["paper/sticking/9/50", "paper/walking/7/40"])
+def test_directional_lps_start_feasible_from_the_t1_vertex(evaluator, name):
+    """t = 0 with zero added rates is T1's point, so T1's vertex (mapped into each shape)
+    starts every directional LP of its phase feasible: no phase-1 iteration in any of them,
+    with or without the support, on sampled candidates of every surface."""
+    task = preset(name)
+    cands = make_candidates(task, evaluator, 20, 5)
+    cond = Condition(task, cands, evaluator)
+    for ground_only in (False, True):
+        ev = evaluator.evaluate(task, cands.q, cond.scene_index, ground_only=ground_only)
+        directional = ev.status[:, :, 1:] != EvalStatus.NOT_EVALUATED
+        assert directional.sum() > 1000
+        assert np.all(ev.phase1_iterations[:, :, 1:][directional] == 0)
+        assert np.all(ev.phase1_iterations <= ev.iterations)
+        # ... and the solves are real: T1 needs phase 1 from the previous candidate's vertex
+        assert ev.phase1_iterations[:, :, 0].sum() > 0

@@ -107,6 +107,7 @@ BatchResult Evaluator::evaluate_impl(const BatchRequest& req, const OnOptimal* o
   out.value.assign(total, 0.0);
   out.margin.assign(total, 0.0);
   out.iterations.assign(total, 0);
+  out.phase1_iterations.assign(total, 0);
 
   bool any_trot = false;
   for (unsigned s : req.phases) any_trot = any_trot || popcount4(s) < 4;
@@ -176,6 +177,7 @@ BatchResult Evaluator::evaluate_impl(const BatchRequest& req, const OnOptimal* o
           out.value[idx] = (st == EvalStatus::kOptimal || st == EvalStatus::kCapped) ? t : 0.0;
           out.margin[idx] = w.result.margin;
           out.iterations[idx] = w.result.iterations;
+          out.phase1_iterations[idx] = w.result.phase1_iterations;
           if (on_optimal && l > 0 && st == EvalStatus::kOptimal)
             (*on_optimal)(i, p, l, w.mask, w.result, w.problem);
           if (l == 0 && w.result.status == lp::LpStatus::kOptimal) {

@@ -1,5 +1,6 @@
 #include "ctcs/capability/whole_body_lp.hpp"
 
+#include <array>
 #include <cmath>
 #include <stdexcept>
 
@@ -27,8 +28,30 @@ constexpr int kKeyBase = 0, kKeyEndEffector = 6, kKeyFriction = 9, kKeySupportCa
 /// Charnes-style generic rhs slack of row k of the perturbed sequence (base rows k = 0…5,
 /// then the envelope rows): rhs_perturbation · (1 + frac(k·ψ)), ψ = plastic-number conjugate,
 /// so no two rows get the same slack; in [rhs_perturbation, 2·rhs_perturbation) [N, N·m].
+/// frac(ψ (k + 1)), k = 0, 1, …: tabulated (build reads one per row and column), same values.
+class FracSequence {
+ public:
+  explicit FracSequence(double psi) : psi_(psi) {
+    for (int k = 0; k < kSize; ++k) table_[k] = std::fmod(psi_ * (k + 1), 1.0);
+  }
+  double operator()(int k) const { return k < kSize ? table_[k] : std::fmod(psi_ * (k + 1), 1.0); }
+
+ private:
+  static constexpr int kSize = 256;
+  double psi_;
+  std::array<double, kSize> table_{};
+};
+const FracSequence& plastic_fracs() {
+  static const FracSequence s(0.7548776662466927);
+  return s;
+}
+const FracSequence& golden_fracs() {
+  static const FracSequence s(0.6180339887498949);
+  return s;
+}
+
 double generic_slack(double rhs_perturbation, int k) {
-  return rhs_perturbation * (1.0 + std::fmod(0.7548776662466927 * (k + 1), 1.0));
+  return rhs_perturbation * (1.0 + plastic_fracs()(k));
 }
 
 pinocchio::FrameIndex frame(const pinocchio::Model& m, const std::string& name) {
@@ -317,7 +340,7 @@ AssemblyStatus WholeBodyLp::build(const Kinematics& kin, const TaskData& task,
   // (golden-ratio sequence, deterministic). The optimum t is unchanged; the optimal vertex
   // becomes unique, with reduced costs of order ε·Δζ.
   for (int k = 0; k < t_col; ++k) {
-    const double zeta = std::fmod(0.6180339887498949 * (k + 1), 1.0);
+    const double zeta = golden_fracs()(k);
     c[k] *= 1.0 + zeta;
   }
   c[t_col] = spec.kind == LpKind::kFeasibility ? 0.0 : -1.0;

@@ -89,7 +89,8 @@ class ExactEvaluation:
     status: np.ndarray
     value: np.ndarray
     margin: np.ndarray
-    iterations: np.ndarray
+    iterations: np.ndarray         #: simplex iterations per LP (both phases)
+    phase1_iterations: np.ndarray  #: of those, the phase-1 (feasibility) iterations
     lp_solves: int
     seconds: float
     walking: bool
@@ -173,7 +174,8 @@ class ExactEvaluator:
         return ExactEvaluation(specs=self.specs(task.walking),
                                phases=task.phases if phases is None else tuple(phases),
                                status=out["status"], value=out["value"], margin=out["margin"],
-                               iterations=out["iterations"], lp_solves=int(out["lp_solves"]),
+                               iterations=out["iterations"],
+                               phase1_iterations=out["phase1_iterations"], lp_solves=int(out["lp_solves"]),
                                seconds=float(out["seconds"]), walking=task.walking)
 
     def solve_one(self, task: TaskSpec, q: np.ndarray, surface_index: int, phase: int,

@@ -47,7 +47,8 @@ struct BatchResult {
   std::vector<std::int8_t> status;  ///< (N, P, L)
   std::vector<double> value;        ///< (N, P, L): t (reserve) of directional LPs, 0 for T1
   std::vector<double> margin;       ///< (N, P, L): nondegeneracy margin of the optimal basis
-  std::vector<std::int32_t> iterations;  ///< (N, P, L)
+  std::vector<std::int32_t> iterations;  ///< (N, P, L): simplex iterations, both phases
+  std::vector<std::int32_t> phase1_iterations;  ///< (N, P, L): of those, phase 1's
   long long lp_solves = 0;
   double seconds = 0.0;             ///< wall time [s]
 };
