@@ -51,8 +51,7 @@ struct Worker {
   // Every directional LP of a phase starts from that phase's T1 vertex, t = 0 (feasible for
   // all of them): the wrench LPs from T1's basis itself, the reach and mobility LPs from
   // its image in their shape (map_static_basis), made once per shape and phase.
-  lp::Basis t1_prev;           // the last optimal T1 basis, any candidate
-  int t1_prev_n = 0, t1_prev_m = 0;
+  lp::Basis t1_prev;           // the last optimal T1 basis, any candidate (empty: none yet)
   lp::Basis t1;                // this phase's optimal T1 basis, t at its lower bound
   RowSource t1_rows;           // its row sources
   std::array<lp::Basis, 3> start;     // per shape: this phase's start basis
@@ -160,7 +159,9 @@ BatchResult Evaluator::evaluate_impl(const BatchRequest& req, const OnOptimal* o
           const int n = w.problem.num_col(), m = w.problem.num_row();
           const lp::Basis* warm = nullptr;
           if (l == 0) {
-            if (w.t1_prev_n == n && w.t1_prev_m == m) warm = &w.t1_prev;
+            if (static_cast<int>(w.t1_prev.col_status.size()) == n &&
+                static_cast<int>(w.t1_prev.row_status.size()) == m)
+              warm = &w.t1_prev;
           } else {
             if (!w.have_start[sh]) {  // T1 was optimal: its vertex starts this shape
               map_static_basis(w.t1_rows, w.t1, w.rows, w.problem, w.start[sh]);
@@ -182,8 +183,6 @@ BatchResult Evaluator::evaluate_impl(const BatchRequest& req, const OnOptimal* o
             (*on_optimal)(i, p, l, w.mask, w.result, w.problem);
           if (l == 0 && w.result.status == lp::LpStatus::kOptimal) {
             w.t1_prev = w.result.basis;
-            w.t1_prev_n = n;
-            w.t1_prev_m = m;
             w.t1 = w.result.basis;
             w.t1.col_status[n - 1] = lp::BasisStatus::kLower;  // t = 0, free to grow
             w.t1_rows = w.rows;

@@ -121,8 +121,7 @@ def run_bridge_command(args: argparse.Namespace) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        closers = [c for c in (None if bridge is None else bridge.close,
-                               None if port is None else port.close) if c is not None]
+        closers = [owner.close for owner in (bridge, port) if owner is not None]
         clean = close_within(CLOSE_TIMEOUT_S, *closers, session.close)
     doc = {"status": "ok", **final}
     c = final["counters"]

@@ -64,10 +64,10 @@ __all__ = ["OnboardProcess", "TWIN_LOAD_KEY", "TWIN_PLACE_KEY", "with_commanded_
 
 log = logging.getLogger(__name__)
 
-#: Twin-only keys (``ctcs twin``): the end-effector load and the placement.
 #: Window [s of wall clock] over which the controller's clock rate (Go2 ticks per wall second)
 #: is measured for :meth:`ctcs.control.Controller.set_clock_rate`.
 CLOCK_RATE_WINDOW_S = 0.5
+#: Twin-only keys (``ctcs twin``): the end-effector load and the placement.
 TWIN_LOAD_KEY = "ctcs/twin/load"
 TWIN_PLACE_KEY = "ctcs/twin/place"
 
@@ -688,7 +688,8 @@ class OnboardProcess:
             return
         self._update_clock_rate(go2)
         q, v = self.estimator.update(go2.msg, nero.q_rad, nero.dq_rad_s)
-        cmd = self._controller.step(self._t_of(go2), *self._controller_state(q, v))
+        t_s = self._t_of(go2)
+        cmd = self._controller.step(t_s, *self._controller_state(q, v))
         self._last_computed = (go2, self._controller, self._send_command(cmd, now))
         self._arm_cmd = (np.asarray(cmd.q_des)[self._arm_idx].copy(),
                          np.asarray(cmd.qd_des)[self._arm_idx].copy())
@@ -696,7 +697,7 @@ class OnboardProcess:
             self._q_est = q
         if now - self._snapshot_s >= self.settings.status_period_s:
             self._snapshot_s = now
-            snap = _finite_or_none(self._tracking_errors(q, cmd, self._t_of(go2)))
+            snap = _finite_or_none(self._tracking_errors(q, cmd, t_s))
             with self._lock:
                 self._snapshot = snap
 
