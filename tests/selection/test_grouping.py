@@ -144,3 +144,43 @@ def test_real_groups_respect_the_diameter(sticking_run, evaluator):
             pos = np.searchsorted(idx, g.members)
             assert cdist(X[pos], X[pos]).max() <= 1.0 + 1e-12
             assert np.all(cond.scene_index[g.members] == s)  # per surface
+
+
+def test_support_jacobians_are_the_plate_points_velocity_map(sticking_run, evaluator, robot):
+    """J_c of the metric (``_core.support_jacobians``, LOCAL_WORLD_ALIGNED linear rows) on real
+    candidates of both contact points: equal to Pinocchio's own frame Jacobian, and the map
+    from v to the point's world velocity (central differences of its position along
+    q ⊕ h·v)."""
+    import pinocchio as pin
+
+    cands = sticking_run.candidates
+    names = ("plate_face", "plate_edge")
+    rp = np.array([names.index(evaluator.scene.surfaces[s].robot_point)
+                   for s in sticking_run.condition().scene_index])
+    pick = np.concatenate([np.flatnonzero(rp == k)[:4] for k in (0, 1)])
+    assert len(pick) == 8
+    J = evaluator._core.support_jacobians(np.ascontiguousarray(cands.q[pick]), rp[pick].tolist(),
+                                          threads=2)
+    model = robot.model
+    data = model.createData()
+    h = 1e-6
+    rng = np.random.default_rng(3)
+    for Jc, i, k in zip(J, pick, rp[pick]):
+        q = cands.q[i]
+        f = robot.frame_id(names[k])
+        ref = pin.computeFrameJacobian(model, data, q, f, pin.LOCAL_WORLD_ALIGNED)[:3]
+        np.testing.assert_allclose(Jc, ref, rtol=0, atol=1e-12)
+        for _ in range(3):
+            v = rng.normal(size=model.nv)
+
+            def p(s):
+                pin.framesForwardKinematics(model, data, pin.integrate(model, q, s * v))
+                return data.oMf[f].translation.copy()
+
+            np.testing.assert_allclose(Jc @ v, (p(h) - p(-h)) / (2 * h), rtol=0, atol=1e-7)
+    # only the base moves a trunk-mounted plate: the leg and arm columns vanish
+    assert np.all(J[:, :, 6:] == 0.0)
+    with pytest.raises(ValueError, match="NaN"):
+        bad = np.ascontiguousarray(cands.q[pick[:1]]).copy()
+        bad[0, 7] = np.nan
+        evaluator._core.support_jacobians(bad, [0], threads=1)

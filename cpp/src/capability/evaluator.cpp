@@ -370,10 +370,10 @@ std::vector<double> Evaluator::support_jacobians(
   common::parallel_for_with_state(
       N, threads, [&] { return std::make_unique<WholeBodyLp>(model_, limits_); },
                [&](int i, WholeBodyLp& wb) {
-    Kinematics kin;
-    wb.prepare(q.row(i).transpose(), robot_point[i], false, kin);
+    const Eigen::Matrix<double, 3, Eigen::Dynamic> J = wb.support_jacobian(q.row(i).transpose(),
+                                                                         robot_point[i]);
     for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < nv; ++c) out[(static_cast<size_t>(i) * 3 + r) * nv + c] = kin.J_support(r, c);
+      for (int c = 0; c < nv; ++c) out[(static_cast<size_t>(i) * 3 + r) * nv + c] = J(r, c);
   });
   return out;
 }

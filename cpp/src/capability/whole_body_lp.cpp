@@ -168,6 +168,18 @@ void WholeBodyLp::prepare(const Eigen::VectorXd& q, int robot_point, bool need_m
   }
 }
 
+Eigen::Matrix<double, 3, Eigen::Dynamic> WholeBodyLp::support_jacobian(const Eigen::VectorXd& q,
+                                                                       int robot_point) const {
+  if (q.size() != model_.nq) throw std::invalid_argument("support_jacobian: q must have size nq");
+  if (!q.allFinite()) throw std::invalid_argument("support_jacobian: q has NaN or inf");
+  if (robot_point < 0 || robot_point > 1)
+    throw std::invalid_argument("support_jacobian: robot_point 0/1");
+  Eigen::Matrix<double, 6, Eigen::Dynamic> J6 = Eigen::Matrix<double, 6, Eigen::Dynamic>::Zero(6, nv_);
+  pinocchio::computeFrameJacobian(model_, data_, q, support_frames_[robot_point],
+                                  pinocchio::LOCAL_WORLD_ALIGNED, J6);
+  return J6.topRows<3>();
+}
+
 double WholeBodyLp::t_max(const TaskData& task, const LpSpec& spec) const {
   switch (spec.kind) {
     case LpKind::kFeasibility: return 0.0;

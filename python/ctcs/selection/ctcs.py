@@ -42,6 +42,22 @@ def _median_over_present(V: np.ndarray, present: np.ndarray) -> np.ndarray:
     return med.reshape(n, *V.shape[2:])
 
 
+#: OpenBLAS runs a product a @ b on one thread when m·n·k is below 2^18 (its
+#: GEMM_MULTITHREAD_THRESHOLD 4 × SMP_THRESHOLD_MIN 65536). Above, it would start its own
+#: threads, and beside the evaluator's threads (or a second bench worker) they spin on the
+#: same two cores.
+_ONE_THREAD_GEMM_FLOPS = 1 << 18
+
+
+def _matmul_one_thread(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b (n, k) × (k, m), in row blocks small enough for OpenBLAS to keep on this thread."""
+    n, k = a.shape
+    rows = max(1, _ONE_THREAD_GEMM_FLOPS // max(1, k * b.shape[1]) - 1)
+    if n <= rows:
+        return a @ b
+    return np.concatenate([a[i:i + rows] @ b for i in range(0, n, rows)])
+
+
 @dataclass
 class Anchor:
     index: int                 #: candidate index
@@ -128,22 +144,50 @@ class Ctcs:
     def _xi_exact(self, idx: np.ndarray) -> np.ndarray:
         return self.cond.exact_xi(idx)[:, self.cap_cols]
 
-    def _predict(self, anchor: Anchor, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Predicted (status, value) (n, P, L) of candidates idx from an anchor."""
-        dth = self.cond.candidates.theta[idx] - anchor.theta  # (n, 19)
-        # einsum, not a BLAS matmul: OpenBLAS would start its own threads here, and beside the
-        # evaluator's threads (or a second bench worker) they spin on the same two cores
-        val = anchor.value[None] + np.einsum("plk,nk->npl", anchor.grad, dth)
-        val = np.clip(val, 0.0, self.cond.t_max[None, None, :])
-        capped = anchor.status == EvalStatus.CAPPED
-        val = np.where(capped[None], anchor.value[None], val)
-        val[:, :, 0] = 0.0
-        st = np.broadcast_to(anchor.status, val.shape).copy()
-        return st, val
+    def _finish(self, st: np.ndarray, v_a: np.ndarray, val: np.ndarray) -> np.ndarray:
+        """Clip linear predictions val to [0, t_max], hold capped LPs at the anchor's value v_a
+        (st, v_a broadcast against val), T1 entries 0."""
+        np.clip(val, 0.0, self.cond.t_max, out=val)
+        val = np.where(st == EvalStatus.CAPPED, v_a, val)
+        val[..., 0] = 0.0
+        return val
 
-    def _xi_pred(self, anchor: Anchor, idx: np.ndarray) -> np.ndarray:
-        st, val = self._predict(anchor, idx)
-        return self.cond.capabilities_of(st, val)[:, self.cap_cols]
+    def _predict_table(self, anchors: list[Anchor], idx: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted (status, value) of candidates idx from each of the anchors: statuses
+        (A, P, L) (an anchor's own), values (n, A, P, L) = clip(V_a + ∇_θV_a·(θ_i − θ_a),
+        0, t_max), capped LPs held at the anchor's value, T1 entries 0."""
+        v_a = np.stack([a.value for a in anchors])          # (A, P, L)
+        st = np.stack([a.status for a in anchors])          # (A, P, L)
+        th = self.cond.candidates.theta[idx]
+        val = np.empty((len(th), *v_a.shape))
+        for k, a in enumerate(anchors):
+            lin = _matmul_one_thread(th - a.theta, a.grad.reshape(-1, a.grad.shape[-1]).T)
+            val[:, k] = a.value + lin.reshape(len(th), *a.value.shape)
+        return st, self._finish(st[None], v_a[None], val)
+
+    def _predict_rows(self, anchors: list[Anchor], idx: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted (status, value) (n, P, L) of candidate idx[i] from anchors[i]."""
+        th_a = np.stack([a.theta for a in anchors])
+        grad = np.stack([a.grad for a in anchors])          # (n, P, L, 19)
+        v_a = np.stack([a.value for a in anchors])
+        st = np.stack([a.status for a in anchors])
+        dth = self.cond.candidates.theta[idx] - th_a        # (n, 19)
+        val = v_a + np.einsum("nplk,nk->npl", grad, dth)
+        return st, self._finish(st, v_a, val)
+
+    def _predict(self, anchor: Anchor, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted (status, value) (n, P, L) of candidates idx from one anchor."""
+        st, val = self._predict_table([anchor], idx)
+        return np.broadcast_to(st[0], val[:, 0].shape).copy(), val[:, 0]
+
+    def _xi_table(self, st: np.ndarray, val: np.ndarray) -> np.ndarray:
+        """ξ (n, A, caps) of a prediction table (statuses (A, P, L), values (n, A, P, L))."""
+        n, A, P, L = val.shape
+        flat = self.cond.capabilities_of(np.broadcast_to(st, val.shape).reshape(n * A, P, L),
+                                         val.reshape(n * A, P, L))
+        return flat[:, self.cap_cols].reshape(n, A, len(self.cap_cols))
 
     # ------------------------------------------------------------------ stages
     def _make_groups(self, sets: list[tuple[int, np.ndarray, np.ndarray]], diameter: float,
@@ -214,17 +258,15 @@ class Ctcs:
         todo = np.array([f for f in far if f >= 0], dtype=int)
         self.cond.exact(todo)
         self.stats.counts["probes"] += len(todo)
-        ok: list[bool] = []
-        for g, f in zip(groups, far):
-            if f < 0:
-                ok.append(True)
-                continue
-            err = np.abs(self._xi_pred(g.anchor, np.array([f]))[0] - self._xi_exact(np.array([f]))[0])
-            self.probe_errors.append(err)
-            good = bool(np.all(np.nan_to_num(err) <= self.eps_pr))
-            if not good:
-                self.stats.counts["probe_failures"] += 1
-            ok.append(good)
+        ok = [True] * len(groups)
+        probed = [k for k, f in enumerate(far) if f >= 0]
+        if probed:
+            st, val = self._predict_rows([groups[k].anchor for k in probed], todo)
+            err = np.abs(self.cond.capabilities_of(st, val)[:, self.cap_cols] - self._xi_exact(todo))
+            for k, e in zip(probed, err):
+                self.probe_errors.append(e)
+                ok[k] = bool(np.all(np.nan_to_num(e) <= self.eps_pr))
+                self.stats.counts["probe_failures"] += not ok[k]
         return ok
 
     # ------------------------------------------------------------------ run
@@ -275,13 +317,7 @@ class Ctcs:
             self._assign(gid, g)
         self.stats.timings_s["prediction"] = time.perf_counter() - t0
 
-        if self.validate:
-            t0 = time.perf_counter()
-            self._cross_anchor(final, feats)
-            self.stats.timings_s["validation"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        cons_idx, cons_j = self._consensus(final, feats)
-        self.stats.timings_s["prediction"] += time.perf_counter() - t0
+        cons_idx, cons_j = self._neighbours(final, feats)
 
         # Ranking by Ĵ (exact where available), exact shortlist, exact argmax.
         t0 = time.perf_counter()
@@ -323,63 +359,62 @@ class Ctcs:
             todo_mask = ~c.store.have[idx] & (self.owner[idx] >= 0)
             if len(mine) < 2 or not todo_mask.any():
                 continue
-            pos = {int(i): k for k, i in enumerate(idx)}
-            AX = np.array([X[pos[g.anchor.index]] for _, g in mine])
+            AX = X[np.searchsorted(idx, [g.anchor.index for _, g in mine])]   # idx ascending
             yield idx[todo_mask], mine, cdist(X[todo_mask], AX)
 
-    def _consensus(self, groups: list[Group], feats: dict[int, tuple[np.ndarray, np.ndarray]]
-                   ) -> tuple[np.ndarray, np.ndarray]:
-        """Ĵ of every member still predicted, from the anchors about as near to it as its own:
-        each reserve is the median of its predictions from every valid anchor on the member's
-        surface within d_own + ``consensus_margin`` (d_own: the distance to its own anchor, which
-        is always in), and ρ, ξ, Ĵ follow from those reserves.
+    def _neighbours(self, groups: list[Group], feats: dict[int, tuple[np.ndarray, np.ndarray]]
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per surface with at least two valid anchors, from one table of every member's
+        prediction from every anchor there: the cross-anchor check (when validating), then the
+        consensus Ĵ of the members still predicted. Returns (candidate indices, their Ĵ); empty
+        when ``consensus_margin`` is None.
 
+        Cross-anchor: members (not yet exact) within Δ_grp of another group's anchor on their
+        surface are predicted from that anchor too; a capability disagreement over ε_× with
+        their own anchor's prediction → exact evaluation.
+
+        Consensus: each reserve of a member still predicted is the median of its predictions
+        from every valid anchor on its surface within d_own + ``consensus_margin`` (d_own: the
+        distance to its own anchor, which is always in); ρ, ξ, Ĵ follow from those reserves.
         One anchor's first-order model is accurate only within ~0.1 of the metric while members
         sit ~1 from it (docs/selection.md); anchors at a similar distance err differently, and
-        a median per reserve keeps one collapsed LP prediction from zeroing ρ.
-        Returns (candidate indices, their Ĵ); empty when ``consensus_margin`` is None."""
-        c, margin = self.cond, self.cfg.consensus_margin
+        a median per reserve keeps one collapsed LP prediction from zeroing ρ."""
+        c, cfg, margin = self.cond, self.cfg, self.cfg.consensus_margin
+        timings = self.stats.timings_s
         idx_out: list[np.ndarray] = []
         j_out: list[np.ndarray] = []
-        if margin is not None:
-            for todo, mine, D in self._still_predicted(groups, feats):
-                gids = np.array([gid for gid, _ in mine])
-                own = self.owner[todo][:, None] == gids[None, :]
-                near = own | (D <= D[own][:, None] + margin)      # D[own]: d_own, one per member
-                Vp = np.zeros((len(todo), len(mine), c.P, c.L))
-                for a, (_, g) in enumerate(mine):
-                    rows = np.flatnonzero(near[:, a])
-                    if len(rows):
-                        Vp[rows, a] = self._predict(g.anchor, todo[rows])[1]
-                val = _median_over_present(Vp, near)
-                idx_out.append(todo)
-                j_out.append(c.objective_of(c.capabilities_of(self.pred_status[todo], val), todo))
+        if not self.validate and margin is None:
+            return np.zeros(0, dtype=int), np.zeros(0)
+        for todo, mine, D in self._still_predicted(groups, feats):
+            t0 = time.perf_counter()
+            gids = np.array([gid for gid, _ in mine])
+            own = self.owner[todo][:, None] == gids[None, :]   # one True per row
+            st, V = self._predict_table([g.anchor for _, g in mine], todo)   # (n, A, P, L)
+            timings["prediction"] += time.perf_counter() - t0
+            if self.validate:
+                t0 = time.perf_counter()
+                foreign = (D <= cfg.delta_grp) & ~own
+                rows = np.flatnonzero(foreign.any(axis=1))
+                self.stats.counts["cross_anchor_checks"] += len(rows)
+                if len(rows):
+                    xi = self._xi_table(st, V[rows])                    # (r, A, caps)
+                    err = np.nan_to_num(np.abs(xi - xi[own[rows]][:, None]))
+                    bad = np.any(err > self.eps_x, axis=2) & foreign[rows]
+                    recheck = todo[rows[bad.any(axis=1)]]
+                    if len(recheck):
+                        c.exact(recheck)
+                        self.stats.counts["cross_anchor_reevaluations"] += len(recheck)
+                timings["validation"] += time.perf_counter() - t0
+            if margin is not None:
+                t0 = time.perf_counter()
+                keep = ~c.store.have[todo]
+                if keep.any():
+                    Dk, ownk, left = D[keep], own[keep], todo[keep]
+                    near = ownk | (Dk <= Dk[ownk][:, None] + margin)   # Dk[ownk]: d_own
+                    val = _median_over_present(V[keep], near)
+                    idx_out.append(left)
+                    j_out.append(c.objective_of(c.capabilities_of(self.pred_status[left], val), left))
+                timings["prediction"] += time.perf_counter() - t0
         if not idx_out:
             return np.zeros(0, dtype=int), np.zeros(0)
         return np.concatenate(idx_out), np.concatenate(j_out)
-
-    def _cross_anchor(self, groups: list[Group], feats: dict[int, tuple[np.ndarray, np.ndarray]]) -> None:
-        """Members (not yet exact) within Δ_grp of another group's anchor on their surface are
-        predicted from that anchor too; a capability disagreement over ε_× → exact evaluation.
-        Vectorised per anchor: one batched prediction of all its foreign neighbours."""
-        c, cfg = self.cond, self.cfg
-        for todo, mine, D in self._still_predicted(groups, feats):
-            gids = np.array([gid for gid, _ in mine])
-            foreign = (D <= cfg.delta_grp) & (self.owner[todo][:, None] != gids[None, :])
-            checked = foreign.any(axis=1)
-            self.stats.counts["cross_anchor_checks"] += int(checked.sum())
-            if not checked.any():
-                continue
-            xi_own = c.capabilities_of(self.pred_status[todo], self.pred_value[todo])[:, self.cap_cols]
-            disagree = np.zeros(len(todo), dtype=bool)
-            for a, (_, g) in enumerate(mine):
-                rows = np.flatnonzero(foreign[:, a] & ~disagree)
-                if len(rows) == 0:
-                    continue
-                xi_o = self._xi_pred(g.anchor, todo[rows])
-                bad = np.any(np.nan_to_num(np.abs(xi_o - xi_own[rows])) > self.eps_x, axis=1)
-                disagree[rows[bad]] = True
-            recheck = todo[disagree]
-            if len(recheck):
-                c.exact(recheck)
-                self.stats.counts["cross_anchor_reevaluations"] += len(recheck)

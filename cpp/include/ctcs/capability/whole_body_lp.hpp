@@ -146,6 +146,12 @@ class WholeBodyLp {
   void prepare(const Eigen::VectorXd& q, int robot_point, bool need_mass_matrix,
                Kinematics& kin);
 
+  /// The linear rows (3, nv) of the support point's Jacobian at q (robot_point 0/1), in
+  /// LOCAL_WORLD_ALIGNED axes [m per unit of v]: Kinematics::J_support of prepare, from the
+  /// kinematics of that frame's ancestors alone.
+  Eigen::Matrix<double, 3, Eigen::Dynamic> support_jacobian(const Eigen::VectorXd& q,
+                                                            int robot_point) const;
+
   /// Assemble one LP. stance: bit i set = foot i (FL, FR, RL, RR) in stance.
   /// trot: base acceleration variables present. mask: position rows (built when not frozen).
   /// rows (optional): where each row's coefficients come from (for t_column).
