@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <stdexcept>
 #include <thread>
@@ -56,8 +57,34 @@ LpView LpProblem::view() const {
   return v;
 }
 
+namespace {
+// True when every entry is finite (exponent bits not all ones). Integer ors and no early exit,
+// so the loop vectorises (validate runs on every assembled LP).
+bool all_finite(const double* a, long k) {
+  constexpr std::uint64_t kExp = 0x7ff0000000000000ULL;
+  std::uint64_t bad = 0;
+  for (long i = 0; i < k; ++i) {
+    std::uint64_t b;
+    std::memcpy(&b, a + i, sizeof b);
+    bad |= static_cast<std::uint64_t>((b & kExp) == kExp);
+  }
+  return bad == 0;
+}
+
+// True when no bound pair is NaN, crossed, +inf below or −inf above (the cases validate names).
+bool bounds_ok(const double* lo, const double* hi, int k) {
+  bool ok = true;
+  for (int i = 0; i < k; ++i) ok &= (lo[i] <= hi[i]) & (lo[i] != kInf) & (hi[i] != -kInf);
+  return ok;
+}
+}  // namespace
+
 std::string validate(const LpView& lp) {
   if (lp.n < 0 || lp.m < 0) return "negative dimensions";
+  // Fast path: one branch-free pass; the messages below are built only for a bad LP.
+  if (all_finite(lp.c, lp.n) && all_finite(lp.A, static_cast<long>(lp.m) * lp.n) &&
+      bounds_ok(lp.col_lo, lp.col_hi, lp.n) && bounds_ok(lp.row_lo, lp.row_hi, lp.m))
+    return {};
   auto bounds = [](const char* what, const double* lo, const double* hi, int k) -> std::string {
     for (int i = 0; i < k; ++i) {
       const double l = lo[i], h = hi[i];
@@ -115,7 +142,6 @@ class SolverImpl {
   void set_side(int p, std::int8_t side);
   void swap_update(int p, int k_enter, const double* d = nullptr, double sigma = 1.0);
   void left_mul_binv(const double* c, double* out);
-  void snap_unit_rows();
   void row_of(int k, double* dst) const;
   void finish(LpStatus status, LpResult& out);
 
@@ -166,6 +192,8 @@ class SolverImpl {
   std::vector<double> bp_theta_, bp_weight_;
   std::vector<int> bp_k_, bp_idx_;
   std::vector<char> colmask_;
+  std::vector<int> fpos_, fcol_, grow_;  // refactor: column → F index, F columns, general rows
+  std::vector<double> rkcol_;            // refactor: one column of R_K
   // second factorisation slot: the start of the last warm-started solve (so that a sequence of
   // LPs warm-started from one base basis does not refactorise)
   std::vector<int> sv_wk_;
@@ -233,6 +261,10 @@ SolverImpl::SolverImpl(int max_n, int max_m, const LpSettings& settings)
   bp_k_.assign(nm, 0);
   bp_idx_.assign(2 * nm, 0);  // hard blocks followed by sorted breakpoints
   colmask_.assign(max_n, 0);
+  fpos_.assign(max_n, 0);
+  fcol_.assign(max_n, 0);
+  grow_.assign(max_n, 0);
+  rkcol_.assign(max_n, 0.0);
 }
 
 
@@ -551,7 +583,8 @@ void SolverImpl::repair_working_set() {
   for (int p = 0; p < n_; ++p) row_of(wk_[p], &B_[static_cast<long>(p) * n_]);
 }
 
-// Gauss-Jordan inversion with partial pivoting of D B (D: row normalisation), Binv = (DB)^-1 D.
+// B⁻¹ of the working set: bound rows eliminated exactly, Gauss-Jordan with partial pivoting on
+// the rest (D R_F, D: row normalisation).
 bool SolverImpl::refactor() {
   const int n = n_;
   gamma_valid_ = false;
@@ -564,20 +597,62 @@ bool SolverImpl::refactor() {
     for (int p = 0; p < n; ++p) Binv_[static_cast<long>(wk_[p]) * n + p] = 1.0;
     return true;
   }
-  double* M = lu_.data();
+  // Bound rows (normals e_j) are eliminated exactly. With K the columns they fix, F the other
+  // columns and R the general rows of B split by columns into R_K and R_F (r × r, r = |F|),
+  // x_K = b_K and x_F = R_F⁻¹ (b_R − R_K b_K): only R_F is inverted (r³ + |K| r² flops instead
+  // of n³; T1 vertices have about half their working set on column bounds).
+  int* fpos = fpos_.data();  // column → its index in F, or −1 for a column of K
+  for (int j = 0; j < n; ++j) fpos[j] = 0;
+  int r = 0;
   for (int p = 0; p < n; ++p) {
+    const int k = wk_[p];
+    if (k >= n) {
+      grow_[r++] = p;
+    } else if (fpos[k] < 0) {
+      return false;  // the same column bound twice: B is singular
+    } else {
+      fpos[k] = -1;
+    }
+  }
+  for (int j = 0, f = 0; j < n; ++j)
+    if (fpos[j] == 0) {
+      fcol_[f] = j;
+      fpos[j] = f++;
+    }
+  // M = D R_F (D: normalisation of the general rows), inverted in place: M⁻¹ = R_F⁻¹ D⁻¹.
+  double* M = lu_.data();
+  for (int a = 0; a < r; ++a) {
+    const int p = grow_[a];
     const double s = iscale_[wk_[p]];
     const double* b = &B_[static_cast<long>(p) * n];
-    double* mr = M + static_cast<long>(p) * n;
-    for (int j = 0; j < n; ++j) mr[j] = b[j] * s;
+    double* mr = M + static_cast<long>(a) * r;
+    for (int c = 0; c < r; ++c) mr[c] = b[fcol_[c]] * s;
   }
-  if (!K_->invert(M, n, ipiv_.data(), 1e-12)) return false;
-  for (int i = 0; i < n; ++i) {
-    const double* mr = M + static_cast<long>(i) * n;
-    double* br = &Binv_[static_cast<long>(i) * n];
-    for (int p = 0; p < n; ++p) br[p] = mr[p] * iscale_[wk_[p]];
+  if (!K_->invert(M, r, ipiv_.data(), 1e-12)) return false;
+  // R_F⁻¹ = M⁻¹ D, in place.
+  for (int a = 0; a < r; ++a) {
+    const double s = iscale_[wk_[grow_[a]]];
+    for (int c = 0; c < r; ++c) M[static_cast<long>(c) * r + a] *= s;
   }
-  snap_unit_rows();
+  std::fill(Binv_.begin(), Binv_.begin() + static_cast<long>(n) * n, 0.0);
+  for (int c = 0; c < r; ++c) {
+    const double* mr = M + static_cast<long>(c) * r;
+    double* br = &Binv_[static_cast<long>(fcol_[c]) * n];
+    for (int a = 0; a < r; ++a) br[grow_[a]] = mr[a];
+  }
+  for (int p = 0; p < n; ++p) {
+    const int j = wk_[p];
+    if (j >= n) continue;
+    Binv_[static_cast<long>(j) * n + p] = 1.0;
+    // column p of B⁻¹ on F: −R_F⁻¹ (column j of R_K)
+    for (int a = 0; a < r; ++a) rkcol_[a] = B_[static_cast<long>(grow_[a]) * n + j];
+    for (int c = 0; c < r; ++c) {
+      const double* mr = M + static_cast<long>(c) * r;
+      double acc = 0.0;
+      for (int a = 0; a < r; ++a) acc += mr[a] * rkcol_[a];
+      Binv_[static_cast<long>(fcol_[c]) * n + p] = -acc;
+    }
+  }
   return true;
 }
 
@@ -735,18 +810,6 @@ void SolverImpl::refresh_gamma() {
 
 // out = c^T B^-1 (out_q = sum_j c_j B^-1[j, q]).
 void SolverImpl::left_mul_binv(const double* c, double* out) { K_->gemv_t(Binv_.data(), n_, n_, c, out); }
-
-// Make the rows of B^-1 of columns at a bound in W exactly e_pos^T (they are, up to rounding).
-void SolverImpl::snap_unit_rows() {
-  const int n = n_;
-  for (int p = 0; p < n; ++p) {
-    const int j = wk_[p];
-    if (j >= n) continue;
-    double* row = &Binv_[static_cast<long>(j) * n];
-    for (int q = 0; q < n; ++q) row[q] = 0.0;
-    row[p] = 1.0;
-  }
-}
 
 // x = B^-1 wb with one step of iterative refinement against the exact rows B_, then the row
 // activities. Returns the refinement correction relative to max(1, |x|_inf) (inverse accuracy).
