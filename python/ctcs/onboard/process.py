@@ -177,7 +177,8 @@ class OnboardProcess:
         self._pending: _Switch | None = None
         self._task_seq = 0
         self._active: dict[str, Any] | None = None      # the accepted task + selection
-        self._reselections: list[float] = []
+        self._reselection_last_s: float | None = None   # put → tracking of the last task [s]
+        self._reselection_count = 0
         self._snapshot: dict[str, Any] = {}
         self._q_est: np.ndarray | None = None
         self._controller: Any = None
@@ -325,8 +326,6 @@ class OnboardProcess:
                 switch.retired = None
         assert switch.applied_s is not None
         reselection_s = switch.applied_s - received
-        with self._lock:
-            self._reselections.append(reselection_s)
         return {"task_seq": switch.seq, "surface": result["surface"],
                 "q": result["candidate"]["q"],
                 "objective": result["objective"], "selection_s": round(out.wall_s, 6),
@@ -370,7 +369,7 @@ class OnboardProcess:
             bridges = {k: dict(v) for k, v in self._bridge_status.items()}
             counts = dict(self._count)
             active = self._active
-            resel = list(self._reselections[-20:])
+            resel_last, resel_count = self._reselection_last_s, self._reselection_count
             estop, reason = self._estop, self._estop_reason
             mode, wd_reason, wd_trips = self._mode, self._watchdog_reason, self._watchdog_trips
             loop = dict(self._loop)
@@ -389,7 +388,7 @@ class OnboardProcess:
             "surface": None if active is None else active["surface"],
             "task": None if active is None else active["task"],
             "selection": None if active is None else active["selection"],
-            "reselection_s": {"last": resel[-1] if resel else None, "count": len(resel)},
+            "reselection_s": {"last": resel_last, "count": resel_count},
             "estop": {"active": estop, "reason": reason},
             "watchdog": {
                 "tripped": mode == "watchdog", "reason": wd_reason, "trips": wd_trips,
@@ -563,6 +562,10 @@ class OnboardProcess:
             }
             self._mode = "tracking"
             self._snapshot = {}   # tracking errors of the new reference from the next tick on
+            # in the same critical section as the task's seq, so no status shows the new task
+            # without its reselection time
+            self._reselection_last_s = now - sw.received_s
+            self._reselection_count += 1
         sw.applied_s = now
         sw.done.set()
         log.info("task %d: tracking %s (%.3f s after the put)", sw.seq, sel["surface"],
