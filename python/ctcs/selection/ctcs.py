@@ -152,6 +152,12 @@ class Ctcs:
         val[..., 0] = 0.0
         return val
 
+    @staticmethod
+    def _linear(a: Anchor, theta: np.ndarray) -> np.ndarray:
+        """The anchor's first-order model V_a + ∇_θV_a·(θ − θ_a) at theta (n, 19): (n, P, L)."""
+        lin = _matmul_one_thread(theta - a.theta, a.grad.reshape(-1, a.grad.shape[-1]).T)
+        return a.value + lin.reshape(len(theta), *a.value.shape)
+
     def _predict_table(self, anchors: list[Anchor], idx: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray]:
         """Predicted (status, value) of candidates idx from each of the anchors: statuses
@@ -162,19 +168,16 @@ class Ctcs:
         th = self.cond.candidates.theta[idx]
         val = np.empty((len(th), *v_a.shape))
         for k, a in enumerate(anchors):
-            lin = _matmul_one_thread(th - a.theta, a.grad.reshape(-1, a.grad.shape[-1]).T)
-            val[:, k] = a.value + lin.reshape(len(th), *a.value.shape)
+            val[:, k] = self._linear(a, th)
         return st, self._finish(st[None], v_a[None], val)
 
     def _predict_rows(self, anchors: list[Anchor], idx: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
         """Predicted (status, value) (n, P, L) of candidate idx[i] from anchors[i]."""
-        th_a = np.stack([a.theta for a in anchors])
-        grad = np.stack([a.grad for a in anchors])          # (n, P, L, 19)
         v_a = np.stack([a.value for a in anchors])
         st = np.stack([a.status for a in anchors])
-        dth = self.cond.candidates.theta[idx] - th_a        # (n, 19)
-        val = v_a + np.einsum("nplk,nk->npl", grad, dth)
+        th = self.cond.candidates.theta[idx]
+        val = np.stack([self._linear(a, th[i:i + 1])[0] for i, a in enumerate(anchors)])
         return st, self._finish(st, v_a, val)
 
     def _predict(self, anchor: Anchor, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
