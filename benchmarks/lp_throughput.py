@@ -42,7 +42,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--candidates-per-surface", type=int, default=200)
     ap.add_argument("--reference-lps", type=int, default=300)
-    ap.add_argument("--repeats", type=int, default=3, help="timed runs of each measurement (best is reported)")
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="timed runs of each measurement (best is reported; 5 as timeit.repeat)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
