@@ -600,7 +600,7 @@ bool SolverImpl::refactor() {
   // Bound rows (normals e_j) are eliminated exactly. With K the columns they fix, F the other
   // columns and R the general rows of B split by columns into R_K and R_F (r × r, r = |F|),
   // x_K = b_K and x_F = R_F⁻¹ (b_R − R_K b_K): only R_F is inverted (r³ + |K| r² flops instead
-  // of n³; T1 vertices have about half their working set on column bounds).
+  // of n³; a T1 vertex has ~17 of its 25 working-set members on column bounds).
   int* fpos = fpos_.data();  // column → its index in F, or −1 for a column of K
   for (int j = 0; j < n; ++j) fpos[j] = 0;
   int r = 0;
