@@ -21,13 +21,13 @@ constexpr double kInf = lp::kInf;
 constexpr int kFootCols = 5;
 constexpr double kOmegaBound_radps = 10.0;  // |ω| per axis in reach LPs (never binding in practice)
 constexpr double kRateBoundSlack = 1e-4;     // relative slack of the arm rate column bounds (see build)
-// RowSource::key ranges, one per kind of row (joint-indexed kinds leave room for every joint).
+// RowSource::key ranges, one per kind of row. Joint-indexed kinds have room for kKeyJoints
+// joints (the constructor accepts only the composite robot: 19 actuated joints).
+constexpr int kKeyJoints = 64;
 constexpr int kKeyBase = 0, kKeyEndEffector = 6, kKeyFriction = 9, kKeySupportCap = 17,
-              kKeyTorque = 18, kKeyPosition = kKeyTorque + 2 * 64, kKeyCount = kKeyPosition + 64;
+              kKeyTorque = 18, kKeyPosition = kKeyTorque + 2 * kKeyJoints,
+              kKeyCount = kKeyPosition + kKeyJoints;
 
-/// Charnes-style generic rhs slack of row k of the perturbed sequence (base rows k = 0…5,
-/// then the envelope rows): rhs_perturbation · (1 + frac(k·ψ)), ψ = plastic-number conjugate,
-/// so no two rows get the same slack; in [rhs_perturbation, 2·rhs_perturbation) [N, N·m].
 /// frac(ψ (k + 1)), k = 0, 1, …: tabulated (build reads one per row and column), same values.
 class FracSequence {
  public:
@@ -50,6 +50,9 @@ const FracSequence& golden_fracs() {
   return s;
 }
 
+/// Charnes-style generic rhs slack of row k of the perturbed sequence (base rows k = 0…5,
+/// then the envelope rows): rhs_perturbation · (1 + frac(k·ψ)), ψ = plastic-number conjugate,
+/// so no two rows get the same slack; in [rhs_perturbation, 2·rhs_perturbation) [N, N·m].
 double generic_slack(double rhs_perturbation, int k) {
   return rhs_perturbation * (1.0 + plastic_fracs()(k));
 }

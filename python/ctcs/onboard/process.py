@@ -116,7 +116,7 @@ class _Switch:
     reference: Any = None
     retired: Any = None      # the controller it replaced: closed by the task handler, since
                              # joining its MPC worker (mid-solve) would stall the control loop
-    applied_s: float | None = None
+    reselection_s: float | None = None   # put received → new controller in force [s]
     error: str | None = None
 
 
@@ -324,8 +324,8 @@ class OnboardProcess:
             if switch.retired is not None:   # set by the control loop when it swapped
                 switch.retired.close()
                 switch.retired = None
-        assert switch.applied_s is not None
-        reselection_s = switch.applied_s - received
+        reselection_s = switch.reselection_s
+        assert reselection_s is not None
         return {"task_seq": switch.seq, "surface": result["surface"],
                 "q": result["candidate"]["q"],
                 "objective": result["objective"], "selection_s": round(out.wall_s, 6),
@@ -564,12 +564,12 @@ class OnboardProcess:
             self._snapshot = {}   # tracking errors of the new reference from the next tick on
             # in the same critical section as the task's seq, so no status shows the new task
             # without its reselection time
-            self._reselection_last_s = now - sw.received_s
+            sw.reselection_s = now - sw.received_s
+            self._reselection_last_s = sw.reselection_s
             self._reselection_count += 1
-        sw.applied_s = now
         sw.done.set()
         log.info("task %d: tracking %s (%.3f s after the put)", sw.seq, sel["surface"],
-                 now - sw.received_s)
+                 sw.reselection_s)
 
     @property
     def _t_now_s(self) -> float:
