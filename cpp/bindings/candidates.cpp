@@ -94,6 +94,7 @@ void bind_candidates(py::module_& m) {
       .def_readwrite("arm_limit_margin_rad", &RealizerSettings::arm_limit_margin_rad)
       .def_readwrite("c1_tol_m", &RealizerSettings::c1_tol_m)
       .def_readwrite("tangent_tol", &RealizerSettings::tangent_tol)
+      .def_readwrite("check_tol_m", &RealizerSettings::check_tol_m)
       .def_readwrite("arm", &RealizerSettings::arm);
 
   py::class_<Realizer>(c, "Realizer",
@@ -146,6 +147,30 @@ void bind_candidates(py::module_& m) {
           "theta (N, 19), surface_index (N,) → (q (N, nq), reason (N,) uint8 into REASON_NAMES, "
           "arm_iterations (N,), arm_residual_m (N,)). complete: solve every solvable equation "
           "even past a failing filter (else stop at the first failure)")
+      .def(
+          "check",
+          [](const Realizer& r, DArray q, IArray surface, int threads) {
+            const int nq = r.model().nq;
+            require(q.ndim() == 2 && q.shape(1) == nq,
+                    "q must have shape (N, " + std::to_string(nq) + ")");
+            const int n = static_cast<int>(q.shape(0));
+            require(surface.ndim() == 1 && surface.shape(0) == n,
+                    "surface_index must have shape (N,) with N = " + std::to_string(n));
+            require(threads >= 1, "threads must be >= 1");
+            const double* d = q.data();
+            for (py::ssize_t i = 0; i < q.size(); ++i)
+              require(std::isfinite(d[i]), "q contains NaN or inf (row " +
+                                               std::to_string(i / nq) + ")");
+            py::array_t<std::uint8_t> reason(n);
+            {
+              py::gil_scoped_release release;
+              r.check_batch(q.data(), surface.data(), n, reason.mutable_data(), threads);
+            }
+            return reason;
+          },
+          py::arg("q"), py::arg("surface_index"), py::arg("threads") = 2,
+          "q (N, nq) given configurations, surface_index (N,) → reason (N,) uint8 into "
+          "REASON_NAMES (0: q is a candidate on that surface; Realizer::check)")
       .def(
           "sensitivity",
           [](const Realizer& r, DArray theta, IArray surface, int threads) {

@@ -14,9 +14,15 @@ import io
 import json
 import math
 
+import numpy as np
 import pytest
 
+from ctcs.capability import EvalStatus, ExactEvaluator
+from ctcs.candidates import generate_candidates
 from ctcs.cli.main import main
+from ctcs.model import load_robot
+from ctcs.scene import load_scene
+from ctcs.task import preset
 
 PRESET = "paper/sticking/2/50"
 SAMPLE = 27
@@ -111,3 +117,60 @@ def test_bad_sample_is_a_one_line_error(capsys):
     assert main(["evaluate", "--preset", PRESET]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "exactly one of --candidates" in err
+
+
+def test_given_candidates_are_checked_before_they_are_evaluated(tmp_path):
+    """--candidates FILE.npz: a configuration that is not a candidate (here off the plane by
+    1 cm, or with its tool moved off p_e^d) is reported as such, not certified and with no
+    LP evaluated; the others get exactly what the evaluator gives them."""
+    task = preset(PRESET)
+    cands = generate_candidates(task, per_surface=2, seed=1)
+    off_plane = cands.q[0].copy()
+    surf0 = cands.surface_index[0]
+    scene = load_scene()
+    off_plane[0:3] += 0.01 * scene.surface(cands.surface_names[surf0]).normal
+    tool_moved = cands.q[1].copy()
+    tool_moved[load_robot().q_index("nero_joint1")] += 0.05
+    q = np.vstack([cands.q, off_plane, tool_moved])
+    sidx = np.concatenate([cands.surface_index, cands.surface_index[:2]])
+    path = tmp_path / "given.npz"
+    np.savez(path, surface_names=np.array(cands.surface_names), surface_index=sidx, q=q)
+
+    doc = _evaluate_json("--preset", PRESET, "--candidates", str(path))
+    n = len(cands)
+    assert doc["count"] == n + 2 and doc["not_candidates"] == 2
+    assert [c["candidate"] for c in doc["candidates"][n:]] == ["c1_plane", "arm_ik"]
+    for c in doc["candidates"][n:]:
+        assert c["certified"] is False and c["objective"] is None
+        assert c["xi"] == {"wrench": None, "reach": None, "mobility": None}
+        for ph in c["phases"]:
+            assert ph["t1"] is None
+            assert set(ph["lp_status"].values()) == {"not_evaluated"}
+            assert all(v is None for v in ph["reserves"].values())
+
+    ev = ExactEvaluator()
+    direct = ev.evaluate(task, cands.q, cands.scene_index(ev.scene.names))
+    assert doc["certified"] == int(direct.certified.sum())
+    labels = [s.label for s in direct.specs]
+    for i, c in enumerate(doc["candidates"][:n]):
+        assert c["candidate"] == "accepted"
+        assert c["certified"] == bool(direct.certified[i])
+        for p, ph in enumerate(c["phases"]):
+            for l, label in enumerate(labels):
+                assert ph["lp_status"][label] == EvalStatus(int(direct.status[i, p, l])).name.lower()
+                if l and direct.status[i, p, l] != EvalStatus.NOT_EVALUATED:
+                    assert ph["reserves"][label] == pytest.approx(float(direct.value[i, p, l]),
+                                                                  rel=1e-9, abs=1e-9)
+
+
+def test_a_non_unit_quaternion_in_given_candidates_is_a_one_line_error(tmp_path, capsys):
+    task = preset(PRESET)
+    cands = generate_candidates(task, per_surface=1, seed=1)
+    q = cands.q.copy()
+    q[2, 3:7] *= 2.0
+    path = tmp_path / "bad.npz"
+    np.savez(path, surface_names=np.array(cands.surface_names), surface_index=cands.surface_index,
+             q=q)
+    assert main(["evaluate", "--preset", PRESET, "--candidates", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "not unit" in err and "[2]" in err

@@ -9,6 +9,7 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>
+#include <Eigen/SVD>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/multibody/joint/joints.hpp>
@@ -57,6 +58,8 @@ Realizer::Realizer(pinocchio::Model model, const Eigen::VectorXd& q_nominal,
           "leg_extension_max must be in (0, 1]");
   require(settings_.arm_limit_margin_rad >= 0 && std::isfinite(settings_.arm_limit_margin_rad),
           "arm_limit_margin_rad must be finite and >= 0");
+  require(settings_.check_tol_m >= 0 && std::isfinite(settings_.check_tol_m),
+          "check_tol_m must be finite and >= 0");
   require(frames.feet.size() == kNumFeet, "expected 4 foot frames (FL, FR, RL, RR)");
   auto frame_id = [&](const std::string& name) {
     require(model_.existFrame(name), "unknown frame '" + name + "'");
@@ -283,6 +286,75 @@ Reason Realizer::sensitivity(const ThetaVector& theta, int surface, Workspace& w
   rhs.bottomRows<3>() = -J.topLeftCorner<3, 6>() * Yb;
   Y.middleRows<kArmDof>(arm_.idx_v) = K.partialPivLu().solve(rhs).topRows<kArmDof>();
   return reason;
+}
+
+Reason Realizer::check(const Eigen::VectorXd& q, int surface, Workspace& ws) const {
+  require(surface >= 0 && surface < num_surfaces(), "surface index out of range");
+  require(q.size() == model_.nq, "q has size " + std::to_string(q.size()) + ", expected nq = " +
+                                     std::to_string(model_.nq));
+  const Surface& s = surfaces_[surface];
+  const SurfaceSpec& sp = s.spec;
+  const double tol = settings_.check_tol_m;
+  pinocchio::forwardKinematics(model_, ws.data, q);
+  const Eigen::Vector3d p_c =
+      pinocchio::updateFramePlacement(model_, ws.data, s.contact_frame).translation();
+  if (!(std::abs(sp.normal.dot(p_c - sp.point_m)) <= tol)) return Reason::kC1Plane;
+  if (!s.contains(p_c)) return Reason::kC1Region;
+  if (sp.walking) {
+    const Eigen::Vector3d& v = sp.base_velocity_mps;
+    if (std::abs(sp.normal.dot(v)) > settings_.tangent_tol * std::max(1.0, v.norm()) ||
+        !s.contains(p_c + v * sp.walk_duration_s))
+      return Reason::kC2Walk;
+  }
+  for (const LegGeometry& leg : legs_) {
+    const double z =
+        pinocchio::updateFramePlacement(model_, ws.data, leg.foot_frame).translation().z();
+    if (!(std::abs(z - settings_.foot_radius_m) <= tol)) return Reason::kFootGround;
+  }
+  for (const LegGeometry& leg : legs_) {
+    // |thigh joint → foot| from the knee angle (law of cosines; solve_leg_ik's r).
+    const double L1 = leg.thigh_length_m, L2 = leg.calf_length_m;
+    const double r2 = L1 * L1 + L2 * L2 + 2.0 * L1 * L2 * std::cos(q[leg.idx_q + 2]);
+    if (std::sqrt(std::max(0.0, r2)) > settings_.leg_extension_max * (L1 + L2))
+      return Reason::kLegExtension;
+  }
+  for (const LegGeometry& leg : legs_)
+    if (!within_limits(leg, q.segment<3>(leg.idx_q))) return Reason::kLegLimits;
+  const Eigen::Vector3d p_ee =
+      pinocchio::updateFramePlacement(model_, ws.data, arm_.ee_frame).translation();
+  if (!((p_ee - sp.ee_target_m).norm() <= tol)) return Reason::kArmIk;
+  auto& J = ws.arm.J;
+  J.setZero();
+  pinocchio::computeFrameJacobian(model_, ws.data, q, arm_.ee_frame, pinocchio::LOCAL_WORLD_ALIGNED,
+                                  J);
+  const Eigen::JacobiSVD<Eigen::Matrix<double, 3, kArmDof>> svd(
+      J.block<3, kArmDof>(0, arm_.idx_v).eval());
+  if (svd.singularValues()(2) < settings_.arm.min_singular_value) return Reason::kArmIk;
+  const auto qa = q.segment<kArmDof>(arm_.idx_q);
+  const double m = settings_.arm_limit_margin_rad;
+  if ((qa.array() < arm_.lower_rad.array() + m).any() ||
+      (qa.array() > arm_.upper_rad.array() - m).any())
+    return Reason::kArmLimits;
+  return Reason::kAccepted;
+}
+
+void Realizer::check_batch(const double* q, const std::int32_t* surface, int n,
+                           std::uint8_t* reason, int threads) const {
+  require(n >= 0 && threads >= 1, "n must be >= 0 and threads >= 1");
+  for (int i = 0; i < n; ++i)
+    require(surface[i] >= 0 && surface[i] < num_surfaces(),
+            "surface index " + std::to_string(surface[i]) + " out of range [0, " +
+                std::to_string(num_surfaces()) + ")");
+  const int nq = model_.nq;
+  const int W = std::max(1, std::min(threads, n));
+  std::vector<Workspace> ws;
+  ws.reserve(W);
+  for (int w = 0; w < W; ++w) ws.emplace_back(model_);
+  std::vector<Eigen::VectorXd> qs(W, Eigen::VectorXd::Zero(nq));
+  common::parallel_for(n, threads, [&](int w, int i) {
+    qs[w] = Eigen::Map<const Eigen::VectorXd>(q + static_cast<long>(i) * nq, nq);
+    reason[i] = static_cast<std::uint8_t>(check(qs[w], surface[i], ws[w]));
+  });
 }
 
 void Realizer::realize_batch(const double* theta, const std::int32_t* surface, int n, double* q,

@@ -27,6 +27,9 @@ from ctcs.task import TaskSpec
 
 _log = logging.getLogger(__name__)
 
+#: |‖quat‖ − 1| above which a given configuration's base quaternion is rejected (check)
+_UNIT_QUATERNION_TOL = 1e-9
+
 #: Why a sample was rejected; values and names come from the C++ enum (theta.hpp).
 RejectionReason = enum.IntEnum(  # type: ignore[misc]
     "RejectionReason", {n.upper(): i for i, n in enumerate(_core.candidates.REASON_NAMES)})
@@ -177,17 +180,20 @@ class CandidateRealizer:
         if not np.all(np.isfinite(th)):
             rows = np.flatnonzero(~np.all(np.isfinite(th), axis=1))
             raise CandidateError(f"theta: NaN or inf in row(s) {rows[:10].tolist()}")
+        return np.ascontiguousarray(th), self._surface_indices(surface_index, len(th)), single
+
+    def _surface_indices(self, surface_index, count: int) -> np.ndarray:
         si = np.asarray(surface_index)
         if si.dtype.kind not in "iu":
             raise CandidateError(f"surface_index: expected integers, got dtype {si.dtype}")
-        si = np.broadcast_to(si, (th.shape[0],)) if si.ndim == 0 else si
-        if si.shape != (th.shape[0],):
-            raise CandidateError(f"surface_index: expected shape ({th.shape[0]},), got {si.shape}")
+        si = np.broadcast_to(si, (count,)) if si.ndim == 0 else si
+        if si.shape != (count,):
+            raise CandidateError(f"surface_index: expected shape ({count},), got {si.shape}")
         n = len(self.surfaces)
         if si.size and (si.min() < 0 or si.max() >= n):
             raise CandidateError(f"surface_index: values must be in [0, {n}) "
                                  f"({', '.join(self.surface_names)})")
-        return np.ascontiguousarray(th), np.ascontiguousarray(si, dtype=np.int32), single
+        return np.ascontiguousarray(si, dtype=np.int32)
 
     # ------------------------------------------------------------------ batch calls
     def realize(self, theta: np.ndarray, surface_index, *, threads: int | None = None,
@@ -201,6 +207,34 @@ class CandidateRealizer:
         q, reason, iters, resid = self._core.realize(th, si, threads or default_threads(),
                                                      bool(complete))
         return Realization(q=q, reason=reason, arm_iterations=iters, arm_residual_m=resid)
+
+    def check(self, q: np.ndarray, surface_index, *, threads: int | None = None) -> np.ndarray:
+        """Whether given configurations are candidates: q (N, 26) or (26,) on
+        ``surface_index`` (N,) or scalar → reason (N,) (or one) uint8 codes of
+        :data:`RejectionReason`, 0 where q meets every condition a realization meets (C1 on
+        the plane and in A_Π, C2, the four feet on the ground, leg extension and limits, the
+        end effector at p_e^d and not singular, the arm's limit margin), positions to
+        ``RealizerSettings.check_tol_m`` (1 µm). Else the first failure, in that order.
+
+        Raises CandidateError on a wrong shape, NaN or inf, or a base quaternion that is not
+        unit (|‖quat‖ − 1| > 1e-9: q is a configuration, never normalised here)."""
+        arr = np.asarray(q, dtype=float)
+        single = arr.ndim == 1
+        if single:
+            arr = arr[None, :]
+        nq = self.robot.nq
+        if arr.ndim != 2 or arr.shape[1] != nq:
+            raise CandidateError(f"q: expected shape (N, {nq}) or ({nq},), got {np.shape(q)}")
+        if not np.all(np.isfinite(arr)):
+            rows = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
+            raise CandidateError(f"q: NaN or inf in row(s) {rows[:10].tolist()}")
+        bad = np.flatnonzero(np.abs(np.linalg.norm(arr[:, 3:7], axis=1) - 1.0) > _UNIT_QUATERNION_TOL)
+        if bad.size:
+            raise CandidateError(f"q: the base quaternion q[3:7] is not unit in row(s) "
+                                 f"{bad[:10].tolist()}")
+        si = self._surface_indices(surface_index, len(arr))
+        reason = self._core.check(np.ascontiguousarray(arr), si, threads or default_threads())
+        return reason[0] if single else reason
 
     def sensitivity(self, theta: np.ndarray, surface_index, *, threads: int | None = None,
                     allow_failures: bool = False) -> np.ndarray:

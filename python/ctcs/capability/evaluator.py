@@ -158,7 +158,11 @@ class ExactEvaluator:
                  ground_only: bool = False, screen_only: bool = False,
                  phases: tuple[tuple[str, ...], ...] | None = None) -> ExactEvaluation:
         """q: (N, nq) configurations; surface_index: (N,) index into scene.surfaces;
-        phases: stance phases to evaluate (default: the task's)."""
+        phases: stance phases to evaluate (default: the task's).
+
+        The LPs take each q to be a candidate on its surface (the plate on the plane, the
+        feet on the ground, the tool at p_e^d): q from generation is; check any other q with
+        ``CandidateRealizer.check`` first (``ctcs evaluate --candidates`` does)."""
         q = np.ascontiguousarray(q, dtype=float)
         if q.ndim != 2 or q.shape[1] != self.robot.nq:
             raise ValueError(f"q must have shape (N, {self.robot.nq}), got {q.shape}")

@@ -7,6 +7,7 @@ progress and logs go to stderr; bad input exits non-zero with a one-line error.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import sys
@@ -120,7 +121,8 @@ def _cmd_select(args: argparse.Namespace) -> int:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ctcs.candidates import acquisition_cost
+    from ctcs.candidates import (REASON_NAMES, CandidateError, CandidateRealizer, RejectionReason,
+                                 acquisition_cost)
     from ctcs.capability import EvalStatus, ExactEvaluator, objective
     from ctcs.scene import load_scene
     from ctcs.selection.context import make_candidates
@@ -152,7 +154,23 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         q, theta = cands.q[pick], cands.theta[pick]
         surf = [cands.surface_names[i] for i in cands.surface_index[pick]]
     scene_idx = np.array([ev.scene.names.index(s) for s in surf], dtype=int)
-    e = ev.evaluate(task, q, scene_idx)
+    # A given configuration is evaluated only if it is a candidate (C1, C2, feet on the
+    # ground, p_e^d, limits): the LP takes the contact and the stance for granted.
+    try:
+        reason = CandidateRealizer(task, ev.scene, robot=ev.robot).check(q, scene_idx)
+    except CandidateError as exc:
+        raise CliError(f"--candidates: {exc}") from exc
+    ok = reason == RejectionReason.ACCEPTED
+    e = ev.evaluate(task, q[ok], scene_idx[ok])
+    if not ok.all():  # the rejected ones: every LP not evaluated, so not certified
+        def scatter(a: np.ndarray, fill: Any) -> np.ndarray:
+            full = np.full((len(q),) + a.shape[1:], fill, dtype=a.dtype)
+            full[ok] = a
+            return full
+        e = dataclasses.replace(
+            e, status=scatter(e.status, EvalStatus.NOT_EVALUATED), value=scatter(e.value, 0.0),
+            margin=scatter(e.margin, 0.0), iterations=scatter(e.iterations, 0),
+            phase1_iterations=scatter(e.phase1_iterations, 0))
     xi = e.capabilities().xi
     c_acq = acquisition_cost(q, task.q0)
     J = objective(xi, c_acq, task.weights)
@@ -180,17 +198,20 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 "rho": numbers(rho[i, p], bool(t1)),
             })
         out.append({
-            "index": i, "surface": surf[i], "certified": bool(e.certified[i]),
+            "index": i, "surface": surf[i], "candidate": REASON_NAMES[int(reason[i])],
+            "certified": bool(e.certified[i]),
             "xi": numbers(xi[i], bool(e.certified[i])),
             "objective": float(J[i]) if e.certified[i] else None, "c_acq": float(c_acq[i]),
             "phases": phases,
             **({"theta": [float(x) for x in theta[i]]} if theta is not None else {}),
         })
     doc = {"task": task.to_dict(), "count": len(out), "certified": int(e.certified.sum()),
+           "not_candidates": int((~ok).sum()),
            "lp_solves": e.lp_solves, "seconds": e.seconds, "candidates": out}
 
     def text(d: dict[str, Any]) -> str:
-        lines = [f"{d['count']} candidates, {d['certified']} certified, {d['lp_solves']} LPs in "
+        lines = [f"{d['count']} candidates, {d['certified']} certified, {d['not_candidates']} "
+                 f"not candidates, {d['lp_solves']} LPs in "
                  f"{d['seconds']:.3f} s"]
         for c in d["candidates"]:
             x = c["xi"]
@@ -199,6 +220,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 line += (f"certified  wrench {x['wrench']:.3g}  reach {x['reach']:.3g}"
                          + (f"  mobility {x['mobility']:.3g}" if x["mobility"] is not None else "")
                          + f"  J {c['objective']:.4f}")
+            elif c["candidate"] != "accepted":
+                line += f"not a candidate: {c['candidate']}"
             else:
                 failed = [f"{'+'.join(ph['stance'])}: {ph['lp_status']['T1']}" for ph in c["phases"]
                           if ph["t1"] is not True]

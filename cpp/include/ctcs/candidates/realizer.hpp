@@ -76,6 +76,9 @@ struct RealizerSettings {
   double arm_limit_margin_rad = 0.05; ///< realised arm joints keep this margin to the limits
   double c1_tol_m = 1e-9;             ///< |n·(p_c − p_Π)| at the assembled q [m]
   double tangent_tol = 1e-9;          ///< |n·v| ≤ tangent_tol·max(1, |v|) for walking
+  /// Realizer::check of a given q: |n·(p_c − p_Π)|, each foot centre's height above the
+  /// ground minus the foot radius, and ‖p_ee − p_e^d‖ must be within this [m].
+  double check_tol_m = 1e-6;
   ArmIkSettings arm;
 };
 
@@ -132,12 +135,25 @@ class Realizer {
   Reason sensitivity(const ThetaVector& theta, int surface, Workspace& ws, Eigen::VectorXd& q,
                      SensitivityMatrix& Y, bool& solvable) const;
 
+  /// Whether a given configuration q (nq,) is a candidate on surface `surface`: the same
+  /// conditions a realization meets, checked on q itself (no θ), positions to
+  /// settings().check_tol_m. In order, the first failure is returned: kC1Plane (the robot point
+  /// is off the plane), kC1Region (outside A_Π), kC2Walk (walking: v_b^d not tangent, or the
+  /// point leaves A_Π over the walk), kFootGround (a foot centre not at foot_radius_m above the
+  /// ground z = 0), kLegExtension, kLegLimits, kArmIk (the end effector is not at p_e^d, or the
+  /// arm is singular there), kArmLimits (within arm_limit_margin_rad of a limit); else
+  /// kAccepted. The base quaternion must be unit (the caller checks; q is not normalised).
+  Reason check(const Eigen::VectorXd& q, int surface, Workspace& ws) const;
+
   /// Batches: theta (n, 19) row-major, surface (n,); outputs q (n, nq), reason (n,),
   /// arm_iterations (n,), arm_residual (n,) (any output may be null except q and reason).
   /// threads ≥ 1 std::threads (one Workspace each); deterministic for any thread count.
   void realize_batch(const double* theta, const std::int32_t* surface, int n, double* q,
                      std::uint8_t* reason, std::int32_t* arm_iterations, double* arm_residual,
                      int threads, bool complete = false) const;
+  /// check() of q (n, nq) row-major on surface (n,); reason (n,). threads ≥ 1.
+  void check_batch(const double* q, const std::int32_t* surface, int n, std::uint8_t* reason,
+                   int threads) const;
   /// Y (n, nv, 19) row-major; NaN where the realization equations could not be solved.
   void sensitivity_batch(const double* theta, const std::int32_t* surface, int n, double* q,
                          std::uint8_t* reason, double* Y, int threads) const;

@@ -25,7 +25,8 @@ inline constexpr int kThetaPitch = 10;  ///< [rad]
 inline constexpr int kThetaFeet = 11;   ///< (dx, dy) of FL, FR, RL, RR [m]
 inline constexpr int kNumFeet = 4;
 
-/// Why a sample was rejected (the first failing check, in this order of evaluation).
+/// Why a sample was rejected (the first failing check, in this order of evaluation), or why a
+/// given configuration is not a candidate (Realizer::check, its own order).
 enum class Reason : std::uint8_t {
   kAccepted = 0,
   kC1Region = 1,     ///< the contact point p_c lies outside A_Π
@@ -36,13 +37,14 @@ enum class Reason : std::uint8_t {
   kArmIk = 6,        ///< arm IK did not converge, or its solution is singular / not a minimiser
   kArmLimits = 7,    ///< an arm joint within arm_limit_margin_rad of its limits
   kC1Plane = 8,      ///< |n·(p_c − p_Π)| above tolerance at the assembled q (self-check)
+  kFootGround = 9,   ///< a given q (Realizer::check): a foot centre is not on the ground
 };
-inline constexpr int kNumReasons = 9;
+inline constexpr int kNumReasons = 10;
 
 /// Lower-case names, indexed by Reason (the Python side reads these, never its own copy).
 inline constexpr std::array<const char*, kNumReasons> kReasonNames = {
     "accepted", "c1_region", "c2_walk", "leg_ik", "leg_extension",
-    "leg_limits", "arm_ik", "arm_limits", "c1_plane"};
+    "leg_limits", "arm_ik", "arm_limits", "c1_plane", "foot_ground"};
 
 inline const char* to_string(Reason r) { return kReasonNames[static_cast<int>(r)]; }
 
