@@ -139,7 +139,7 @@ def test_given_candidates_are_checked_before_they_are_evaluated(tmp_path):
     doc = _evaluate_json("--preset", PRESET, "--candidates", str(path))
     n = len(cands)
     assert doc["count"] == n + 2 and doc["not_candidates"] == 2
-    assert [c["candidate"] for c in doc["candidates"][n:]] == ["c1_plane", "arm_ik"]
+    assert [c["candidate_status"] for c in doc["candidates"][n:]] == ["c1_plane", "arm_ik"]
     for c in doc["candidates"][n:]:
         assert c["certified"] is False and c["objective"] is None
         assert c["xi"] == {"wrench": None, "reach": None, "mobility": None}
@@ -153,7 +153,7 @@ def test_given_candidates_are_checked_before_they_are_evaluated(tmp_path):
     assert doc["certified"] == int(direct.certified.sum())
     labels = [s.label for s in direct.specs]
     for i, c in enumerate(doc["candidates"][:n]):
-        assert c["candidate"] == "accepted"
+        assert c["candidate_status"] == "accepted"
         assert c["certified"] == bool(direct.certified[i])
         for p, ph in enumerate(c["phases"]):
             for l, label in enumerate(labels):

@@ -198,7 +198,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 "rho": numbers(rho[i, p], bool(t1)),
             })
         out.append({
-            "index": i, "surface": surf[i], "candidate": REASON_NAMES[int(reason[i])],
+            "index": i, "surface": surf[i], "candidate_status": REASON_NAMES[int(reason[i])],
             "certified": bool(e.certified[i]),
             "xi": numbers(xi[i], bool(e.certified[i])),
             "objective": float(J[i]) if e.certified[i] else None, "c_acq": float(c_acq[i]),
@@ -220,8 +220,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 line += (f"certified  wrench {x['wrench']:.3g}  reach {x['reach']:.3g}"
                          + (f"  mobility {x['mobility']:.3g}" if x["mobility"] is not None else "")
                          + f"  J {c['objective']:.4f}")
-            elif c["candidate"] != "accepted":
-                line += f"not a candidate: {c['candidate']}"
+            elif c["candidate_status"] != "accepted":
+                line += f"not a candidate: {c['candidate_status']}"
             else:
                 failed = [f"{'+'.join(ph['stance'])}: {ph['lp_status']['T1']}" for ph in c["phases"]
                           if ph["t1"] is not True]
