@@ -156,6 +156,28 @@ Eigen::Vector3d Realizer::foothold(const Surface& s, const ThetaVector& th, int 
   return g;
 }
 
+bool Realizer::walk_stays(const Surface& s, const Eigen::Vector3d& p_c) const {
+  const SurfaceSpec& sp = s.spec;
+  if (!sp.walking) return true;  // sticking: J_c v = 0 holds with v = 0
+  const Eigen::Vector3d& v = sp.base_velocity_mps;
+  return std::abs(sp.normal.dot(v)) <= settings_.tangent_tol * std::max(1.0, v.norm()) &&
+         s.contains(p_c + v * sp.walk_duration_s);
+}
+
+bool Realizer::arm_within_margin(const Eigen::VectorXd& q) const {
+  const auto qa = q.segment<kArmDof>(arm_.idx_q);
+  const double m = settings_.arm_limit_margin_rad;
+  return (qa.array() >= arm_.lower_rad.array() + m).all() &&
+         (qa.array() <= arm_.upper_rad.array() - m).all();
+}
+
+void Realizer::require_surfaces(const std::int32_t* surface, int n) const {
+  for (int i = 0; i < n; ++i)
+    require(surface[i] >= 0 && surface[i] < num_surfaces(),
+            "surface index " + std::to_string(surface[i]) + " out of range [0, " +
+                std::to_string(num_surfaces()) + ")");
+}
+
 Reason Realizer::solve(const ThetaVector& th, int surface, Workspace& ws, Eigen::VectorXd& q,
                        BasePose& pose, RealizationInfo& info, bool& solvable,
                        bool stop_early) const {
@@ -177,12 +199,7 @@ Reason Realizer::solve(const ThetaVector& th, int surface, Workspace& ws, Eigen:
   };
   const Eigen::Vector3d p_c = pose.p + pose.R * s.r_c;
   if (!s.contains(p_c)) fail(Reason::kC1Region);
-  if (sp.walking) {
-    const Eigen::Vector3d& v = sp.base_velocity_mps;
-    if (std::abs(sp.normal.dot(v)) > settings_.tangent_tol * std::max(1.0, v.norm()) ||
-        !s.contains(p_c + v * sp.walk_duration_s))
-      fail(Reason::kC2Walk);
-  }
+  if (!walk_stays(s, p_c)) fail(Reason::kC2Walk);
   if (stop_early && reason != Reason::kAccepted) return reason;
 
   for (int i = 0; i < kNumFeet; ++i) {
@@ -210,11 +227,7 @@ Reason Realizer::solve(const ThetaVector& th, int surface, Workspace& ws, Eigen:
     return reason;
   }
   solvable = true;
-  const auto qa = q.segment<kArmDof>(arm_.idx_q);
-  const double m = settings_.arm_limit_margin_rad;
-  if ((qa.array() < arm_.lower_rad.array() + m).any() ||
-      (qa.array() > arm_.upper_rad.array() - m).any())
-    fail(Reason::kArmLimits);
+  if (!arm_within_margin(q)) fail(Reason::kArmLimits);
 
   // Self-check at the assembled q: C1 plane, feet on their footholds.
   pinocchio::forwardKinematics(model_, ws.data, q);
@@ -300,12 +313,7 @@ Reason Realizer::check(const Eigen::VectorXd& q, int surface, Workspace& ws) con
       pinocchio::updateFramePlacement(model_, ws.data, s.contact_frame).translation();
   if (!(std::abs(sp.normal.dot(p_c - sp.point_m)) <= tol)) return Reason::kC1Plane;
   if (!s.contains(p_c)) return Reason::kC1Region;
-  if (sp.walking) {
-    const Eigen::Vector3d& v = sp.base_velocity_mps;
-    if (std::abs(sp.normal.dot(v)) > settings_.tangent_tol * std::max(1.0, v.norm()) ||
-        !s.contains(p_c + v * sp.walk_duration_s))
-      return Reason::kC2Walk;
-  }
+  if (!walk_stays(s, p_c)) return Reason::kC2Walk;
   for (const LegGeometry& leg : legs_) {
     const double z =
         pinocchio::updateFramePlacement(model_, ws.data, leg.foot_frame).translation().z();
@@ -330,21 +338,14 @@ Reason Realizer::check(const Eigen::VectorXd& q, int surface, Workspace& ws) con
   const Eigen::JacobiSVD<Eigen::Matrix<double, 3, kArmDof>> svd(
       J.block<3, kArmDof>(0, arm_.idx_v).eval());
   if (svd.singularValues()(2) < settings_.arm.min_singular_value) return Reason::kArmIk;
-  const auto qa = q.segment<kArmDof>(arm_.idx_q);
-  const double m = settings_.arm_limit_margin_rad;
-  if ((qa.array() < arm_.lower_rad.array() + m).any() ||
-      (qa.array() > arm_.upper_rad.array() - m).any())
-    return Reason::kArmLimits;
+  if (!arm_within_margin(q)) return Reason::kArmLimits;
   return Reason::kAccepted;
 }
 
 void Realizer::check_batch(const double* q, const std::int32_t* surface, int n,
                            std::uint8_t* reason, int threads) const {
   require(n >= 0 && threads >= 1, "n must be >= 0 and threads >= 1");
-  for (int i = 0; i < n; ++i)
-    require(surface[i] >= 0 && surface[i] < num_surfaces(),
-            "surface index " + std::to_string(surface[i]) + " out of range [0, " +
-                std::to_string(num_surfaces()) + ")");
+  require_surfaces(surface, n);
   const int nq = model_.nq;
   const int W = std::max(1, std::min(threads, n));
   std::vector<Workspace> ws;
@@ -361,10 +362,7 @@ void Realizer::realize_batch(const double* theta, const std::int32_t* surface, i
                              std::uint8_t* reason, std::int32_t* arm_iterations,
                              double* arm_residual, int threads, bool complete) const {
   require(n >= 0 && threads >= 1, "n must be >= 0 and threads >= 1");
-  for (int i = 0; i < n; ++i)
-    require(surface[i] >= 0 && surface[i] < num_surfaces(),
-            "surface index " + std::to_string(surface[i]) + " out of range [0, " +
-                std::to_string(num_surfaces()) + ")");
+  require_surfaces(surface, n);
   const int nq = model_.nq;
   std::vector<Workspace> ws;
   ws.reserve(std::max(1, std::min(threads, n)));
@@ -386,10 +384,7 @@ void Realizer::realize_batch(const double* theta, const std::int32_t* surface, i
 void Realizer::sensitivity_batch(const double* theta, const std::int32_t* surface, int n,
                                  double* q, std::uint8_t* reason, double* Y, int threads) const {
   require(n >= 0 && threads >= 1, "n must be >= 0 and threads >= 1");
-  for (int i = 0; i < n; ++i)
-    require(surface[i] >= 0 && surface[i] < num_surfaces(),
-            "surface index " + std::to_string(surface[i]) + " out of range [0, " +
-                std::to_string(num_surfaces()) + ")");
+  require_surfaces(surface, n);
   const int nq = model_.nq, nv = model_.nv;
   const int W = std::max(1, std::min(threads, n));
   std::vector<Workspace> ws;

@@ -174,6 +174,12 @@ class Realizer {
     Eigen::Matrix<double, 3, kThetaSize> omega_body; ///< body angular rate per unit θ
   };
   void base_pose(const Surface& s, const ThetaVector& theta, BasePose& out) const;
+  /// C2 (walking): v_b^d tangent to Π and p_c + v_b^d T inside A_Π; true in sticking mode.
+  bool walk_stays(const Surface& s, const Eigen::Vector3d& p_c) const;
+  /// Every arm joint of q at least arm_limit_margin_rad inside its limits.
+  bool arm_within_margin(const Eigen::VectorXd& q) const;
+  /// Throws unless every surface[i] (i < n) indexes a surface.
+  void require_surfaces(const std::int32_t* surface, int n) const;
   Eigen::Vector3d foothold(const Surface& s, const ThetaVector& theta, int foot) const;
   /// stop_early: return at the first failing filter (generation); otherwise keep solving
   /// through region and limit filters so that Y exists wherever the equations are solvable.
