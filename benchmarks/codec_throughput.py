@@ -4,7 +4,8 @@
 
 Message path: ``encode_lowcmd(make_lowcmd(...))``, ``decode_lowcmd``, ``decode_lowstate``,
 ``encode_lowstate(make_lowstate(...))``. 500 Hz path (the same bytes, no message objects):
-``encode_lowcmd_motors``, ``decode_lowcmd_motors`` / ``check_lowcmd``, ``decode_lowstate_values``,
+``encode_lowcmd_motors``, ``decode_lowcmd_motors`` / ``check_lowcmd``, ``decode_lowstate_values``
+(the Go2 bridge) / ``decode_lowstate_motors`` (the controller),
 ``encode_lowstate_fields``. 12 motors set, as the controller and the twin do.
 """
 
@@ -20,6 +21,7 @@ from firmware_bridge.codecs.unitree_go import (
     decode_lowcmd,
     decode_lowcmd_motors,
     decode_lowstate,
+    decode_lowstate_motors,
     decode_lowstate_values,
     encode_lowcmd,
     encode_lowcmd_motors,
@@ -58,6 +60,8 @@ def main() -> None:
                                            foot_force_est=feet)),
         "lowstate_decode": (lambda: decode_lowstate(state_bytes),
                             lambda: decode_lowstate_values(state_bytes)),
+        "lowstate_decode_controller": (lambda: decode_lowstate(state_bytes),
+                                       lambda: decode_lowstate_motors(state_bytes)),
     }
     res: dict[str, float] = {}
     for name, (message_path, fast_path) in pairs.items():
@@ -65,13 +69,13 @@ def main() -> None:
         res[f"{name}_500hz_us"] = _us(fast_path, n)
         res[f"{name}_speedup"] = res[f"{name}_message_us"] / res[f"{name}_500hz_us"]
     # one 2 ms cycle of the twin stack: the twin encodes a state and decodes a command, the Go2
-    # bridge checks both, the controller decodes the state (message path) and encodes a command
+    # bridge checks both, the controller decodes the state and encodes a command
     cycle_message = (res["lowstate_encode_message_us"] + res["lowcmd_decode_message_us"]
                      + res["lowstate_decode_message_us"] + res["lowcmd_check_message_us"]
                      + res["lowstate_decode_message_us"] + res["lowcmd_encode_message_us"])
     cycle_fast = (res["lowstate_encode_500hz_us"] + res["lowcmd_decode_500hz_us"]
                   + res["lowstate_decode_500hz_us"] + res["lowcmd_check_500hz_us"]
-                  + res["lowstate_decode_message_us"] + res["lowcmd_encode_500hz_us"])
+                  + res["lowstate_decode_controller_500hz_us"] + res["lowcmd_encode_500hz_us"])
     res["stack_cycle_message_us"] = cycle_message
     res["stack_cycle_500hz_us"] = cycle_fast
     res["stack_share_of_core_at_500Hz_message"] = cycle_message * 500e-6

@@ -74,10 +74,12 @@ __all__ = [
     "MotorCmd_",
     "MotorState_",
     "LowCmdMotors",
+    "LowStateMotors",
     "check_lowcmd",
     "decode_lowcmd",
     "decode_lowcmd_motors",
     "decode_lowstate",
+    "decode_lowstate_motors",
     "decode_lowstate_values",
     "encode_lowcmd",
     "encode_lowcmd_motors",
@@ -762,6 +764,38 @@ _STATE_IMU = {m: _state_range(f"imu_state.{m}", n)
 _STATE_FEET = {m: _state_range(m, 4) for m in ("foot_force", "foot_force_est")}
 _STATE_TICK = LOWSTATE_LAYOUT.value_index("tick")
 _LOWSTATE_TEMPLATE: tuple[Any, ...] = tuple(LOWSTATE_LAYOUT.flatten(make_lowstate()))
+
+
+@dataclass(frozen=True, slots=True)
+class LowStateMotors:
+    """What a controller reads of a ``LowState_``: the tick [ms], the 20 motor slots as
+    tuples (slot order): mode, q [rad], dq [rad/s], tau_est [N·m]; the IMU (quaternion w, x,
+    y, z; gyroscope [rad/s]; accelerometer [m/s²]; rpy [rad]) and the foot forces (raw
+    counts) as in the message."""
+
+    tick: int
+    mode: tuple[int, ...]
+    q: tuple[float, ...]
+    dq: tuple[float, ...]
+    tau_est: tuple[float, ...]
+    quaternion: tuple[float, ...]
+    gyroscope: tuple[float, ...]
+    accelerometer: tuple[float, ...]
+    rpy: tuple[float, ...]
+    foot_force: tuple[int, ...]
+    foot_force_est: tuple[int, ...]
+
+
+def decode_lowstate_motors(data: bytes | bytearray | memoryview, *,
+                           verify_crc: bool = True) -> LowStateMotors:
+    """The members of a ``LowState_`` a controller reads (:class:`LowStateMotors`), from CDR
+    bytes, after the checks of :func:`decode_lowstate` (raising the same errors): the
+    controller's 500 Hz path, without the message objects."""
+    v = _payload_values(LOWSTATE_LAYOUT, data, verify_crc)
+    return LowStateMotors(
+        v[_STATE_TICK], v[_STATE_SLOTS["mode"]], v[_STATE_SLOTS["q"]], v[_STATE_SLOTS["dq"]],
+        v[_STATE_SLOTS["tau_est"]], *(v[_STATE_IMU[m]] for m in _STATE_IMU),
+        v[_STATE_FEET["foot_force"]], v[_STATE_FEET["foot_force_est"]])
 
 
 def decode_lowstate_values(data: bytes | bytearray | memoryview, *,

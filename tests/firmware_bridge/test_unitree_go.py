@@ -47,6 +47,7 @@ from firmware_bridge.codecs.unitree_go import (
     decode_lowcmd,
     decode_lowcmd_motors,
     decode_lowstate,
+    decode_lowstate_motors,
     decode_lowstate_values,
     encode_lowcmd,
     encode_lowcmd_motors,
@@ -618,6 +619,13 @@ def test_encode_lowstate_fields_is_the_message_path_byte_for_byte() -> None:
                             foot_force=tuple(feet), foot_force_est=tuple(est), tick=tick, mode=mode)
         assert wire == encode_lowstate(msg)
         assert LOWSTATE_LAYOUT.build(decode_lowstate_values(wire)) == decode_lowstate(wire)
+        full, m = decode_lowstate(wire), decode_lowstate_motors(wire)
+        assert m.tick == full.tick == tick
+        for member in ("mode", "q", "dq", "tau_est"):
+            assert getattr(m, member) == tuple(getattr(s, member) for s in full.motor_state)
+        for member in ("quaternion", "gyroscope", "accelerometer", "rpy"):
+            assert getattr(m, member) == tuple(getattr(full.imu_state, member))
+        assert (m.foot_force, m.foot_force_est) == (tuple(full.foot_force), tuple(full.foot_force_est))
     # sensor values may be non-finite on the wire, as in the message path
     nan_imu = encode_lowstate_fields(gyroscope=(math.nan, 0.0, math.inf))
     assert nan_imu == encode_lowstate(make_lowstate(
@@ -642,7 +650,7 @@ def test_fast_paths_fail_as_the_message_path_fails() -> None:
     broken = bytearray(state)
     broken[10] ^= 0x40
     for blob, error in ((bytes(broken), CrcMismatch), (state[:-2], TruncatedMessage)):
-        for decode in (decode_lowstate, decode_lowstate_values):
+        for decode in (decode_lowstate, decode_lowstate_values, decode_lowstate_motors):
             with pytest.raises(error):
                 decode(blob)
     # bad arguments raise InvalidField, as make_lowcmd / make_lowstate do

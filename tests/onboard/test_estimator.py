@@ -1,5 +1,6 @@
-"""Leg odometry against the twin's true state: LowState_ from the twin's firmware model,
-arm joints as the NERO feedback would give them."""
+"""Leg odometry against the twin's true state: LowState_ from the twin's firmware model (its
+wire bytes, decoded as the controller decodes them), arm joints as the NERO feedback would
+give them."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import numpy as np
 
 from ctcs.onboard.estimator import LegOdometry
 from ctcs.twin.process import TwinProcess, TwinProcessConfig
+from firmware_bridge.codecs.unitree_go import decode_lowstate_motors
 
 
 def test_leg_odometry_tracks_the_twin(robot):
@@ -20,7 +22,8 @@ def test_leg_odometry_tracks_the_twin(robot):
         for k in range(60):               # no command: the legs damp, the body settles
             twin.step(1)
             q_true, v_true = twin.pin_state()
-            q, v = est.update(twin.go2.lowstate(twin.data, 2 * k), q_true[arm_q], v_true[arm_v])
+            state = decode_lowstate_motors(twin.go2.lowstate_bytes(twin.data, 2 * k))
+            q, v = est.update(state, q_true[arm_q], v_true[arm_v])
     np.testing.assert_allclose(q[7:], q_true[7:], atol=1e-6)          # joints as measured
     assert abs(abs(float(q[3:7] @ q_true[3:7])) - 1.0) < 1e-6          # attitude from the IMU
     assert np.linalg.norm(q[:3] - q_true[:3]) < 5e-3                  # position [m]

@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from ctcs.model import GO2_WIRE_ORDER, RobotModel
 from ctcs.model.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix
-from firmware_bridge.codecs.unitree_go import LowState_
+from firmware_bridge.codecs.unitree_go import LowStateMotors
 
 __all__ = ["LegOdometry"]
 
@@ -95,11 +95,12 @@ class LegOdometry:
         pin.framesForwardKinematics(self.model, self.data, q)
         return np.array([self.data.oMf[f].translation for f in self._foot_ids])
 
-    def update(self, lowstate: LowState_, arm_q_rad: Sequence[float],
+    def update(self, lowstate: LowStateMotors, arm_q_rad: Sequence[float],
                arm_dq_rad_s: Sequence[float] | None) -> tuple[np.ndarray, np.ndarray]:
         """The estimated (q (nq,), v (nv,)) from one state sample.
 
-        lowstate: an accepted ``LowState_`` (wire order); arm_q_rad (7,) J1..J7 [rad];
+        lowstate: an accepted ``LowState_``'s members (``decode_lowstate_motors``, wire
+        order); arm_q_rad (7,) J1..J7 [rad];
         arm_dq_rad_s (7,) [rad/s] or None (zero).
 
         Raises:
@@ -107,11 +108,9 @@ class LegOdometry:
         """
         if not self.anchored:
             raise RuntimeError("LegOdometry.update: anchor(q) first")
-        motors = lowstate.motor_state
-        q_wire = np.array([motors[k].q for k in range(12)])
-        dq_wire = np.array([motors[k].dq for k in range(12)])
-        imu = lowstate.imu_state
-        w, x, y, z = imu.quaternion
+        q_wire = np.array(lowstate.q[:12])
+        dq_wire = np.array(lowstate.dq[:12])
+        w, x, y, z = lowstate.quaternion
         R_imu = quat_xyzw_to_matrix(np.array([x, y, z, w]))
         R_meas = R_imu @ self._R_base_imu.T
         q = np.zeros(self.robot.nq)
@@ -137,7 +136,7 @@ class LegOdometry:
         # One kinematics pass with the base at the origin and no base translation rate gives
         # both the feet relative to the base origin (world-aligned) and their velocities
         # (LOCAL_WORLD_ALIGNED linear velocities do not depend on the base position).
-        omega_base = self._R_base_imu @ np.asarray(imu.gyroscope, dtype=float)
+        omega_base = self._R_base_imu @ np.asarray(lowstate.gyroscope, dtype=float)
         v[3:6] = omega_base
         m, d = self.model, self.data
         pin.forwardKinematics(m, d, q, v)

@@ -51,8 +51,8 @@ from firmware_bridge.bridges.go2_link import Go2Link
 from firmware_bridge.bridges.relay import RelayPayloadError, encode_relay, float_list, parse_relay, relay_keys
 from firmware_bridge.codecs.errors import CodecError
 from firmware_bridge.codecs.unitree_go import (
-    LowState_,
-    decode_lowstate,
+    LowStateMotors,
+    decode_lowstate_motors,
     encode_lowcmd,
     encode_lowcmd_motors,
 )
@@ -91,7 +91,7 @@ def _finite_or_none(x: Any) -> Any:
 
 @dataclass
 class _Go2Sample:
-    msg: LowState_
+    msg: LowStateMotors
     stamp_s: float   # wall clock of receipt [s]
 
 
@@ -230,7 +230,7 @@ class OnboardProcess:
     # ------------------------------------------------------------------ zenoh inputs
     def _on_lowstate(self, payload: bytes) -> None:
         try:
-            msg = decode_lowstate(payload)
+            msg = decode_lowstate_motors(payload)
         except CodecError:
             with self._lock:
                 self._count["lowstate_dropped"] += 1
@@ -664,7 +664,7 @@ class OnboardProcess:
         assert go2 is not None and nero is not None
         if self._placing is not None:
             sw, q_c, deadline = self._placing
-            legs = np.array([go2.msg.motor_state[k].q for k in range(12)])
+            legs = np.array(go2.msg.q[:12])
             legs_tree = legs[self.robot.joint_order.tree_from_wire]
             err = float(np.max(np.abs(legs_tree - q_c[self._leg_q_idx])))
             if err > self.settings.place_tolerance_rad and now < deadline:

@@ -145,6 +145,9 @@ class NeroServoParams:
                                                      getattr(self, name), 7, zero_ok))
 
 
+_FLOAT_MEMBERS = ("q", "dq", "tau", "kp", "kd")
+
+
 @dataclass(frozen=True, eq=False)
 class Go2MotorCommand:
     """The 12 leg-motor commands in force, Go2 wire order (FR, FL, RR, RL × hip, thigh,
@@ -159,14 +162,27 @@ class Go2MotorCommand:
     kd: np.ndarray
 
     def __post_init__(self) -> None:
-        for name in ("mode", "q", "dq", "tau", "kp", "kd"):
-            a = np.array(getattr(self, name), dtype=int if name == "mode" else float)
-            if a.shape != (GO2_NUM_MOTORS,):
-                raise ValueError(f"Go2MotorCommand.{name}: expected shape (12,), got {a.shape}")
-            if name != "mode" and not np.all(np.isfinite(a)):
-                raise ValueError(f"Go2MotorCommand.{name}: non-finite value")
-            a.setflags(write=False)
-            object.__setattr__(self, name, a)
+        # One (5, 12) array for the float members, checked at once (a LowCmd_ arrives at
+        # 500 Hz: six separate conversions and finiteness tests cost ~150 µs); the members
+        # are its read-only rows. The per-member loop runs only to name what is wrong.
+        mode = np.array(self.mode, dtype=int)
+        try:
+            F = np.array([getattr(self, k) for k in _FLOAT_MEMBERS], dtype=float)
+        except (TypeError, ValueError):
+            F = None
+        if (mode.shape != (GO2_NUM_MOTORS,) or F is None
+                or F.shape != (len(_FLOAT_MEMBERS), GO2_NUM_MOTORS) or not np.isfinite(F).all()):
+            for name in ("mode",) + _FLOAT_MEMBERS:
+                a = np.array(getattr(self, name), dtype=int if name == "mode" else float)
+                if a.shape != (GO2_NUM_MOTORS,):
+                    raise ValueError(f"Go2MotorCommand.{name}: expected shape (12,), got {a.shape}")
+                if name != "mode" and not np.isfinite(a).all():
+                    raise ValueError(f"Go2MotorCommand.{name}: non-finite value")
+        mode.setflags(write=False)
+        F.setflags(write=False)
+        object.__setattr__(self, "mode", mode)
+        for i, name in enumerate(_FLOAT_MEMBERS):
+            object.__setattr__(self, name, F[i])
 
     @classmethod
     def from_lowcmd_motors(cls, m: LowCmdMotors) -> Go2MotorCommand:
