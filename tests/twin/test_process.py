@@ -211,9 +211,20 @@ def test_motor_law_clips_and_needs_servo_mode():
     big = Go2MotorCommand(mode=[1] * 12, q=np.full(12, 10.0), dq=np.zeros(12),
                           tau=np.zeros(12), kp=np.full(12, 100.0), kd=np.zeros(12))
     np.testing.assert_array_equal(go2_motor_law(big, np.zeros(12), np.zeros(12), limit), limit)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"Go2MotorCommand\.q: non-finite"):
         Go2MotorCommand(mode=[1] * 12, q=[math.nan] * 12, dq=[0] * 12, tau=[0] * 12,
                         kp=[0] * 12, kd=[0] * 12)
+    with pytest.raises(ValueError, match=r"Go2MotorCommand\.kd: expected shape \(12,\), got \(11,\)"):
+        Go2MotorCommand(mode=[1] * 12, q=[0] * 12, dq=[0] * 12, tau=[0] * 12,
+                        kp=[0] * 12, kd=[0] * 11)
+    with pytest.raises(ValueError, match=r"Go2MotorCommand\.mode: expected shape"):
+        Go2MotorCommand(mode=[1] * 13, q=[0] * 12, dq=[0] * 12, tau=[0] * 12,
+                        kp=[0] * 12, kd=[0] * 12)
+    # the members are read-only copies: the command in force cannot change under the twin
+    src = np.full(12, 0.3)
+    held = Go2MotorCommand(mode=[1] * 12, q=src, dq=src, tau=src, kp=src, kd=src)
+    src[0] = 9.0
+    assert held.q[0] == 0.3 and not held.q.flags.writeable and not held.mode.flags.writeable
 
 
 def test_rpy_from_matrix_inverts_rpy_to_matrix(rng):

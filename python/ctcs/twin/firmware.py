@@ -178,6 +178,7 @@ class Go2MotorCommand:
                     raise ValueError(f"Go2MotorCommand.{name}: expected shape (12,), got {a.shape}")
                 if name != "mode" and not np.isfinite(a).all():
                     raise ValueError(f"Go2MotorCommand.{name}: non-finite value")
+            raise ValueError("Go2MotorCommand: the float members do not form a (5, 12) array")
         mode.setflags(write=False)
         F.setflags(write=False)
         object.__setattr__(self, "mode", mode)
