@@ -214,3 +214,25 @@ def test_two_controllers_solve_at_once_in_one_process(robot):
     assert not errors, errors
     for c in ctrls:
         assert c.stats.solves == 3 and c.stats.failures == 0 and c.plan.fresh
+
+
+def test_solve_history_is_bounded_and_its_tail_is_the_latest(robot, cfg, monkeypatch):
+    """A controller on the robot runs for hours at 10 Hz: it keeps the latest SOLVE_HISTORY
+    solves, and recent_stats(n) gives the latest n of them (what the 20 Hz status copies)."""
+    import ctcs.control.controller as controller_module
+
+    monkeypatch.setattr(controller_module, "SOLVE_HISTORY", 4)
+    q0 = robot.nominal_stand
+    ctrl = Controller(make_reference(q0), mode="lockstep")
+    _run(ctrl, q0, np.zeros(robot.nv), 0.65, cfg.loop.control_period_s)   # 7 replans
+    full = ctrl.stats
+    assert full.replans == full.solves == 7
+    assert len(full.solve_times_s) == len(full.solve_cpu_times_s) == len(full.iterations) == 4
+    tail = ctrl.recent_stats(2)
+    assert tail.iterations == full.iterations[-2:]
+    assert tail.solve_times_s == full.solve_times_s[-2:]
+    assert tail.solves == full.solves and tail.steps == full.steps
+    assert ctrl.recent_stats(0).solve_times_s == ()
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ControllerError, match="solves"):
+            ctrl.recent_stats(bad)

@@ -22,10 +22,12 @@ plan to the tracker); only who waits differs.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +41,11 @@ MODES = ("lockstep", "realtime")
 #: Lowest controller-clock rate [s per s of wall clock] :meth:`Controller.set_clock_rate` takes
 #: (a solve's wall-clock budget is stretched at most 1 / MIN_CLOCK_RATE times).
 MIN_CLOCK_RATE = 0.05
+
+#: Solves whose times and iterations a controller keeps for its statistics (the latest ones:
+#: 1000 s of solves at 10 Hz). A controller on the robot runs for hours; its history must not
+#: grow, nor every status copy all of it (:meth:`Controller.recent_stats`).
+SOLVE_HISTORY = 10_000
 
 
 class ControllerError(ValueError):
@@ -56,9 +63,10 @@ class ControllerStats:
     failures: int
     replans_skipped: int         #: real-time only: replan times that found the worker busy
     replans_dropped: int         #: replans dropped on request (``step(..., replan=False)``)
-    solve_times_s: tuple[float, ...]         #: wall-clock time of each solve [s]
-    solve_cpu_times_s: tuple[float, ...]     #: CPU time of the solving thread per solve [s]
-    iterations: tuple[int, ...]
+    #: wall-clock time of each solve [s], the latest ones (at most ``SOLVE_HISTORY``)
+    solve_times_s: tuple[float, ...]
+    solve_cpu_times_s: tuple[float, ...]     #: CPU time of the solving thread, same solves [s]
+    iterations: tuple[int, ...]              #: Ipopt iterations, same solves
     last_plan_status: str
 
 
@@ -93,9 +101,9 @@ class Controller:
         self._replans = 0
         self._skipped = 0
         self._dropped = 0
-        self._times: list[float] = []
-        self._cpu: list[float] = []
-        self._iters: list[int] = []
+        self._times: deque[float] = deque(maxlen=SOLVE_HISTORY)
+        self._cpu: deque[float] = deque(maxlen=SOLVE_HISTORY)
+        self._iters: deque[int] = deque(maxlen=SOLVE_HISTORY)
         self._last_status = "hold"
         self._counts = (0, 0, 0)          # (solves, deadline misses, failures), read from the MPC
         self._accepted: Any | None = None  # copy of the MPC's current plan after the last solve
@@ -173,16 +181,28 @@ class Controller:
 
     @property
     def stats(self) -> ControllerStats:
+        """Counters, and the times and iterations of the latest ``SOLVE_HISTORY`` solves."""
+        return self.recent_stats(SOLVE_HISTORY)
+
+    def recent_stats(self, solves: int) -> ControllerStats:
+        """:attr:`stats` with the times and iterations of the latest ``solves`` solves only
+        (what a status at 20 Hz reads: it copies those, not the whole history)."""
+        if isinstance(solves, bool) or not isinstance(solves, int) or solves < 0:
+            raise ControllerError(f"solves must be an integer >= 0, got {solves!r}")
+
+        def tail(d: deque) -> tuple:
+            return tuple(itertools.islice(reversed(d), solves))[::-1]
+
         # Counters are copied from the MPC by the thread that ran the solve, so reading them
         # never touches the MPC while a solve is running.
         with self._lock:
-            solves, misses, failures = self._counts
+            solves_done, misses, failures = self._counts
             return ControllerStats(
-                steps=self._steps, replans=self._replans, solves=solves,
+                steps=self._steps, replans=self._replans, solves=solves_done,
                 deadline_misses=misses, failures=failures,
                 replans_skipped=self._skipped, replans_dropped=self._dropped,
-                solve_times_s=tuple(self._times), solve_cpu_times_s=tuple(self._cpu),
-                iterations=tuple(self._iters), last_plan_status=self._last_status)
+                solve_times_s=tail(self._times), solve_cpu_times_s=tail(self._cpu),
+                iterations=tail(self._iters), last_plan_status=self._last_status)
 
     @property
     def plan(self):

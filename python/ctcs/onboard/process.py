@@ -67,6 +67,8 @@ log = logging.getLogger(__name__)
 #: Window [s of wall clock] over which the controller's clock rate (Go2 ticks per wall second)
 #: is measured for :meth:`ctcs.control.Controller.set_clock_rate`.
 CLOCK_RATE_WINDOW_S = 0.5
+#: Latest MPC solves the status's solve statistics (mean, p99, median iterations) cover.
+STATUS_SOLVES = 200
 #: Twin-only keys (``ctcs twin``): the end-effector load and the placement.
 TWIN_LOAD_KEY = "ctcs/twin/load"
 TWIN_PLACE_KEY = "ctcs/twin/place"
@@ -483,10 +485,9 @@ class OnboardProcess:
         q_ref = np.asarray(ref.q_ref)
         ee = self.robot.frame_position(q, "ee")
         joints_err = (q[7:] - q_ref[7:])
-        st = self._controller.stats
-        times = np.array(st.solve_times_s[-200:]) if st.solve_times_s else np.zeros(0)
-        cpu = np.array(st.solve_cpu_times_s[-200:]) if st.solve_cpu_times_s else np.zeros(0)
-        iters = np.array(st.iterations[-200:]) if st.iterations else np.zeros(0)
+        st = self._controller.recent_stats(STATUS_SOLVES)
+        times, cpu, iters = (np.array(st.solve_times_s), np.array(st.solve_cpu_times_s),
+                             np.array(st.iterations))
         return {
             "tracking": {
                 "base_height_m": float(q[2]),
