@@ -156,3 +156,27 @@ def test_bad_assembly_names_the_key(tmp_path, mutate, needle):
     bad.write_text(yaml.safe_dump(raw))
     with pytest.raises(AssemblyError, match=needle.replace(".", r"\.")):
         load_description(bad)
+
+
+def test_rotation_helpers_agree_with_pinocchio():
+    """quat_xyzw_to_matrix / matrix_to_quat_xyzw against Pinocchio's quaternion (an
+    independent path), the w >= 0 convention, the half-turn branches, and a zero quaternion."""
+    import pinocchio as pin
+
+    rng = np.random.default_rng(7)
+    for _ in range(500):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        R_pin = pin.Quaternion(q[3], q[0], q[1], q[2]).toRotationMatrix()
+        np.testing.assert_allclose(quat_xyzw_to_matrix(q), R_pin, atol=1e-14)
+        np.testing.assert_allclose(quat_xyzw_to_matrix(3.0 * q), R_pin, atol=1e-14)  # normalises
+        np.testing.assert_allclose(matrix_to_quat_xyzw(R_pin), q if q[3] >= 0 else -q, atol=1e-14)
+    for axis in range(3):   # half turns: trace -1, the diagonal branch
+        R = -np.eye(3)
+        R[axis, axis] = 1.0
+        expected = np.zeros(4)
+        expected[axis] = 1.0
+        np.testing.assert_array_equal(matrix_to_quat_xyzw(R), expected)
+    assert np.isnan(quat_xyzw_to_matrix([0.0, 0.0, 0.0, 0.0])).all()
+    with pytest.raises(ValueError):
+        matrix_to_quat_xyzw(np.eye(4))

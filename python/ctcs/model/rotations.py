@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
 def quat_xyzw_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) of a unit quaternion (x, y, z, w); normalises first."""
-    x, y, z, w = np.asarray(q_xyzw, dtype=float) / np.linalg.norm(q_xyzw)
+    """Rotation matrix (3, 3) of a unit quaternion (x, y, z, w); normalises first (a zero
+    quaternion gives NaN). Scalar arithmetic on Python floats: the 500 Hz estimator calls it,
+    and numpy scalars cost ~10x as much here."""
+    x, y, z, w = (float(c) for c in q_xyzw)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    inv = 1.0 / n if n > 0.0 else math.nan
+    x, y, z, w = x * inv, y * inv, z * inv, w * inv
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
@@ -28,21 +35,26 @@ def rpy_to_matrix(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarr
 
 
 def matrix_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) with w >= 0 of a rotation matrix (3, 3)."""
+    """Unit quaternion (x, y, z, w) with w >= 0 of a rotation matrix (3, 3) (Python-float
+    arithmetic, as :func:`quat_xyzw_to_matrix`)."""
     R = np.asarray(R, dtype=float)
-    t = np.trace(R)
+    if R.shape != (3, 3):
+        raise ValueError(f"R must have shape (3, 3), got {R.shape}")
+    M = R.tolist()
+    t = M[0][0] + M[1][1] + M[2][2]
     if t > 0:
-        s = 2.0 * np.sqrt(t + 1.0)
-        q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s,
-                      0.25 * s])
+        s = 2.0 * math.sqrt(t + 1.0)
+        q = [(M[2][1] - M[1][2]) / s, (M[0][2] - M[2][0]) / s, (M[1][0] - M[0][1]) / s, 0.25 * s]
     else:
-        i = int(np.argmax(np.diag(R)))
+        diag = (M[0][0], M[1][1], M[2][2])
+        i = diag.index(max(diag))              # the first largest, as np.argmax
         j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-        q = np.empty(4)
+        s = 2.0 * math.sqrt(1.0 + M[i][i] - M[j][j] - M[k][k])
+        q = [0.0] * 4
         q[i] = 0.25 * s
-        q[j] = (R[j, i] + R[i, j]) / s
-        q[k] = (R[k, i] + R[i, k]) / s
-        q[3] = (R[k, j] - R[j, k]) / s
-    q /= np.linalg.norm(q)
-    return q if q[3] >= 0 else -q
+        q[j] = (M[j][i] + M[i][j]) / s
+        q[k] = (M[k][i] + M[i][k]) / s
+        q[3] = (M[k][j] - M[j][k]) / s
+    n = math.sqrt(sum(c * c for c in q))
+    sign = 1.0 if q[3] >= 0 else -1.0
+    return np.array([sign * c / n for c in q])

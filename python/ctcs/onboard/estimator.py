@@ -21,6 +21,7 @@ base frame). Not thread-safe: one control thread calls :meth:`update`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -36,11 +37,11 @@ _WIRE_FEET = ("FR", "FL", "RR", "RL")  # foot_force order on the wire
 
 
 def _yaw(R: np.ndarray) -> float:
-    return float(np.arctan2(R[1, 0], R[0, 0]))
+    return math.atan2(float(R[1, 0]), float(R[0, 0]))
 
 
 def _rz(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
+    c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
@@ -111,7 +112,7 @@ class LegOdometry:
         q_wire = np.array(lowstate.q[:12])
         dq_wire = np.array(lowstate.dq[:12])
         w, x, y, z = lowstate.quaternion
-        R_imu = quat_xyzw_to_matrix(np.array([x, y, z, w]))
+        R_imu = quat_xyzw_to_matrix((x, y, z, w))
         R_meas = R_imu @ self._R_base_imu.T
         q = np.zeros(self.robot.nq)
         v = np.zeros(self.robot.nv)
@@ -147,15 +148,16 @@ class LegOdometry:
             vel[i] = pin.getFrameVelocity(m, d, f, pin.LOCAL_WORLD_ALIGNED).linear
         assert self._feet_world is not None
         landed = stance & ~self._stance
-        if np.any(stance):
+        n_stance = int(stance.sum())
+        if n_stance:
             keep = stance & ~landed
-            use = keep if np.any(keep) else stance
-            if np.any(keep):
-                self._p = np.mean(self._feet_world[use] - rel[use], axis=0)
+            n_keep = int(keep.sum())
+            if n_keep:
+                self._p = (self._feet_world[keep] - rel[keep]).sum(axis=0) / n_keep
             self._feet_world[landed] = self._p + rel[landed]
         self._stance = stance
         q[:3] = self._p
         # linear velocity such that the stance feet do not move
-        if np.any(stance):
-            v[0:3] = R.T @ -np.mean(vel[stance], axis=0)
+        if n_stance:
+            v[0:3] = R.T @ -(vel[stance].sum(axis=0) / n_stance)
         return q, v
