@@ -36,6 +36,11 @@ ArmChain ArmChain::from_model(const pinocchio::Model& model, pinocchio::FrameInd
   return a;
 }
 
+bool arm_singular(const Matrix37d& Ja, const ArmIkSettings& settings) {
+  const Eigen::JacobiSVD<Matrix37d> svd(Ja);
+  return svd.singularValues()(2) < settings.min_singular_value;
+}
+
 Matrix7d lagrangian_hessian(const ArmChain& arm, const Eigen::Matrix<double, 6, Eigen::Dynamic>& J,
                             const Eigen::Vector3d& lambda) {
   Matrix7d H;
@@ -101,8 +106,7 @@ ArmIkResult solve_arm_ik(const pinocchio::Model& model, pinocchio::Data& data, c
   res.lambda = lam;
   if (res.residual_m > settings.tol_m || res.stationarity > settings.tol_m) return res;
   // Regularity: full-rank J_a and a positive-definite reduced Hessian.
-  const Eigen::JacobiSVD<Matrix37d> svd(Ja);
-  if (svd.singularValues()(2) < settings.min_singular_value) return res;
+  if (arm_singular(Ja, settings)) return res;
   const Eigen::HouseholderQR<Eigen::Matrix<double, 7, 3>> qr(Ja.transpose());
   const Matrix7d Q = qr.householderQ() * Matrix7d::Identity();
   const Eigen::Matrix<double, 7, 4> Z = Q.rightCols<4>();

@@ -9,7 +9,6 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>
-#include <Eigen/SVD>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/multibody/joint/joints.hpp>
@@ -335,9 +334,7 @@ Reason Realizer::check(const Eigen::VectorXd& q, int surface, Workspace& ws) con
   J.setZero();
   pinocchio::computeFrameJacobian(model_, ws.data, q, arm_.ee_frame, pinocchio::LOCAL_WORLD_ALIGNED,
                                   J);
-  const Eigen::JacobiSVD<Eigen::Matrix<double, 3, kArmDof>> svd(
-      J.block<3, kArmDof>(0, arm_.idx_v).eval());
-  if (svd.singularValues()(2) < settings_.arm.min_singular_value) return Reason::kArmIk;
+  if (arm_singular(J.block<3, kArmDof>(0, arm_.idx_v), settings_.arm)) return Reason::kArmIk;
   if (!arm_within_margin(q)) return Reason::kArmLimits;
   return Reason::kAccepted;
 }

@@ -10,7 +10,7 @@ import numpy as np
 def quat_xyzw_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
     """Rotation matrix (3, 3) of a unit quaternion (x, y, z, w); normalises first (a zero
     quaternion gives NaN). Scalar arithmetic on Python floats: the 500 Hz estimator calls it,
-    and numpy scalars cost ~10x as much here."""
+    and the same formulas on numpy scalars took ~3x as long (34 vs 11 µs here)."""
     x, y, z, w = (float(c) for c in q_xyzw)
     n = math.sqrt(x * x + y * y + z * z + w * w)
     inv = 1.0 / n if n > 0.0 else math.nan

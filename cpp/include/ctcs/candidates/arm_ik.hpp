@@ -66,6 +66,10 @@ struct ArmIkWorkspace {
   explicit ArmIkWorkspace(int nv) : J(Eigen::Matrix<double, 6, Eigen::Dynamic>::Zero(6, nv)) {}
 };
 
+/// Whether the arm's position Jacobian J_a (3 × 7) is singular: σ_min < min_singular_value
+/// [m/rad] (the IK's regularity test; Realizer::check applies the same one to a given q).
+bool arm_singular(const Matrix37d& Ja, const ArmIkSettings& settings);
+
 /// Hessian of λ·p_ee w.r.t. the arm joints, (7, 7): Σ_k λ_k ∇²p_k, from the LWA Jacobian J.
 Matrix7d lagrangian_hessian(const ArmChain& arm, const Eigen::Matrix<double, 6, Eigen::Dynamic>& J,
                             const Eigen::Vector3d& lambda);
