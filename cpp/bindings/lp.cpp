@@ -165,7 +165,8 @@ void bind_lp(py::module_& m) {
       .def_readwrite("degenerate_before_bland", &LpSettings::degenerate_before_bland)
       .def_readwrite("max_warm_swaps", &LpSettings::max_warm_swaps)
       .def_readwrite("crash", &LpSettings::crash)
-      .def_readwrite("portable_kernels", &LpSettings::portable_kernels);
+      .def_readwrite("portable_kernels", &LpSettings::portable_kernels)
+      .def_readwrite("lazy_rows_min_rows", &LpSettings::lazy_rows_min_rows);
 
   py::class_<Basis>(lp, "LpBasis", "Basis statuses, HiGHS numbering: 0 lower, 1 basic, 2 upper, 3 zero")
       .def(py::init([](I8Array col, I8Array row) {

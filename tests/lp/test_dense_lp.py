@@ -124,6 +124,40 @@ def test_portable_and_vector_kernels_agree():
             assert_kkt(problem, b)
 
 
+def test_lazy_and_full_ratio_tests_agree():
+    """Phase 2's two ratio tests (every row, or only the rows that can block) take the same
+    pivots up to rounding: same statuses and optima, each accepted by its own KKT residuals, cold
+    and warm-started, on both sides of the default size switch."""
+    assert lp.LpSettings().lazy_rows_min_rows > 110  # the whole-body LPs use the full test
+    lazy, full = lp.LpSettings(), lp.LpSettings()
+    lazy.lazy_rows_min_rows = 0
+    full.lazy_rows_min_rows = 10**9
+    rng = np.random.default_rng(18)
+    for t in range(160):
+        m_in = (40, 120, 300)[t % 3]
+        problem = random_lp(rng, 30, 8, m_in, kind=("feasible", "infeasible", "unbounded")[t % 4 % 3])
+        a = lp.solve(*problem, settings=lazy)
+        b = lp.solve(*problem, settings=full)
+        assert a.status == b.status, (t, a.status, b.status)
+        if t % 8 == 0:
+            assert_matches_highs(problem, b, f"LP {t} (full)")
+        if a.status == "optimal":
+            assert b.objective == pytest.approx(a.objective, rel=1e-9, abs=1e-9)
+            assert_kkt(problem, a)
+            assert_kkt(problem, b)
+    for _ in range(6):
+        fam = directional_family(rng, m_in=250)
+        base = lp.solve(*fam.base)
+        for v in range(len(fam.t_columns)):
+            problem = fam.variant(v)
+            a = lp.solve(*problem, basis=base.basis, settings=lazy)
+            b = lp.solve(*problem, basis=base.basis, settings=full)
+            assert a.status == b.status == "optimal"
+            assert b.objective == pytest.approx(a.objective, rel=1e-9, abs=1e-9)
+            assert_kkt(problem, a)
+            assert_kkt(problem, b)
+
+
 # ----------------------------------------------------------------------------- warm starts
 
 def test_warm_started_directional_sequences_match_cold_solves_with_fewer_iterations():

@@ -1000,7 +1000,14 @@ void SolverImpl::iterate(LpResult& out) {
     int nl = 0;     // phase 2: constraints in list_[0..nl) take part in the ratio test
     int ncand = 0;  // phase 2: pass-2 candidates (superset) in order_[0..ncand)
     int nh = 0, nb = 0;
-    if (!phase1) {
+    const bool lazy = !phase1 && m >= settings_.lazy_rows_min_rows;
+    if (!phase1 && !lazy) {
+      // --- phase 2, small LP: every constraint (activities stay exact)
+      if (m > 0) K.dot_rows(lp_.A, m, n, d_.data(), delta_.data() + n);
+      theta_max = K.harris(delta_.data(), r_.data(), lot_.data(), hit_.data(), pthr_.data(), ptiny, nm,
+                           rr_.data());
+      ncand = K.candidates(rr_.data(), delta_.data(), scale_.data(), ptol, theta_max, nm, order_.data());
+    } else if (!phase1) {
       // --- phase 2: columns outside W and the rows that could block (lazy rows)
       // columns: contiguous (W columns are masked by pthr = inf); candidates appended
       theta_max = K.harris(delta_.data(), r_.data(), lot_.data(), hit_.data(), pthr_.data(), ptiny, n,
@@ -1160,7 +1167,7 @@ void SolverImpl::iterate(LpResult& out) {
     } else if (++degenerate > settings_.degenerate_before_bland) {
       bland = true;
     }
-    if (phase1) {
+    if (!lazy) {
       if (theta > 0.0) K.axpy(nm, theta, delta_.data(), r_.data());
     } else {
       // only the evaluated constraints move; the others keep their (stale) activity and key

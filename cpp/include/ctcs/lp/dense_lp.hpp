@@ -96,6 +96,10 @@ struct LpSettings {
   int max_warm_swaps = 12;    ///< warm start: largest basis change applied by updates, else refactor
   bool crash = true;          ///< cold start: swap equality rows into the slack basis first
   bool portable_kernels = false;  ///< use the scalar kernels even where AVX2+FMA is available
+  /// Phase 2 evaluates only the rows that can block ("lazy rows") in LPs of at least this many
+  /// rows; in smaller ones it evaluates every row each iteration, which is cheaper there (the
+  /// whole-body LPs have 48-110 rows; docs/lp_kernel.md).
+  int lazy_rows_min_rows = 256;
 };
 
 struct LpResult {
