@@ -1000,14 +1000,9 @@ void SolverImpl::iterate(LpResult& out) {
     int nl = 0;     // phase 2: constraints in list_[0..nl) take part in the ratio test
     int ncand = 0;  // phase 2: pass-2 candidates (superset) in order_[0..ncand)
     int nh = 0, nb = 0;
+    // phase 2 of an LP of at least lazy_rows_min_rows rows: only the rows that can block
     const bool lazy = !phase1 && m >= settings_.lazy_rows_min_rows;
-    if (!phase1 && !lazy) {
-      // --- phase 2, small LP: every constraint (activities stay exact)
-      if (m > 0) K.dot_rows(lp_.A, m, n, d_.data(), delta_.data() + n);
-      theta_max = K.harris(delta_.data(), r_.data(), lot_.data(), hit_.data(), pthr_.data(), ptiny, nm,
-                           rr_.data());
-      ncand = K.candidates(rr_.data(), delta_.data(), scale_.data(), ptol, theta_max, nm, order_.data());
-    } else if (!phase1) {
+    if (lazy) {
       // --- phase 2: columns outside W and the rows that could block (lazy rows)
       // columns: contiguous (W columns are masked by pthr = inf); candidates appended
       theta_max = K.harris(delta_.data(), r_.data(), lot_.data(), hit_.data(), pthr_.data(), ptiny, n,
@@ -1048,12 +1043,12 @@ void SolverImpl::iterate(LpResult& out) {
                                                      order_.data(), &ncand));
       }
     } else {
-      // --- phase 1: every constraint; Harris pass 1 over the feasible ones (vectorised) ...
+      // --- every constraint (activities stay exact); Harris pass 1 over the feasible ones ...
       if (m > 0) K.dot_rows(lp_.A, m, n, d_.data(), delta_.data() + n);
       theta_max = K.harris(delta_.data(), r_.data(), lot_.data(), hit_.data(), pthr_.data(), ptiny, nm,
                            rr_.data());
-      // ... the violated ones: breakpoints, and far bounds as hard blocks
-      for (int t = 0; t < nviol_; ++t) {
+      // ... phase 1, the violated ones: breakpoints, and far bounds as hard blocks
+      for (int t = 0; t < (phase1 ? nviol_ : 0); ++t) {
         const int k = vlist_[t];
         const double dk = delta_[k];
         if (std::abs(dk) <= ptiny * scale_[k]) continue;
@@ -1120,8 +1115,8 @@ void SolverImpl::iterate(LpResult& out) {
         // Harris pass 2: among blocks whose exact ratio is <= theta_max, the largest scaled pivot
         double bestpiv = -1.0;
         int* cand = order_.data();
-        const int nc = phase1 ? K.candidates(rr_.data(), delta_.data(), scale_.data(), ptol, theta_max, nm, cand)
-                              : ncand;
+        const int nc = lazy ? ncand
+                            : K.candidates(rr_.data(), delta_.data(), scale_.data(), ptol, theta_max, nm, cand);
         for (int t = 0; t < nc; ++t) {
           const int k = cand[t];
           const double q = rr_[k];
