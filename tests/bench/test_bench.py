@@ -182,3 +182,5 @@ def test_demo_compares_ctcs_with_exhaustive(tmp_path, evaluator):
     assert (tmp_path / "demo.png").read_bytes()[:4] == b"\x89PNG"
     json.dumps(doc)
     assert "paper/walking/2/30" in rep.text()
+    assert doc["evaluator_threads"] == evaluator.threads
+    assert f"exact evaluations on {evaluator.threads} thread(s)" in rep.text()

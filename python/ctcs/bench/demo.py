@@ -25,12 +25,14 @@ DEMO_CANDIDATES_PER_SURFACE = 1000  #: the acceptance bench's density (CTCS's fi
 @dataclass(frozen=True, eq=False)
 class DemoReport:
     """records: one per task (methods ctcs and exhaustive on the same candidates);
-    plot: the PNG written (None if not written)."""
+    plot: the PNG written (None if not written); evaluator_threads: the threads both methods'
+    exact evaluations ran on (CTCS's own stages run on one)."""
 
     records: tuple[ConditionRecord, ...]
     candidates_per_surface: int
     seed: int
     plot: Path | None = None
+    evaluator_threads: int = 1
 
     @staticmethod
     def compare(rec: ConditionRecord) -> dict[str, Any]:
@@ -56,7 +58,7 @@ class DemoReport:
                 **self.compare(r),
             })
         return {"schema": DEMO_SCHEMA, "candidates_per_surface": self.candidates_per_surface,
-                "seed": self.seed, "tasks": tasks,
+                "seed": self.seed, "evaluator_threads": self.evaluator_threads, "tasks": tasks,
                 "plot": None if self.plot is None else str(self.plot)}
 
     def text(self) -> str:
@@ -78,6 +80,8 @@ class DemoReport:
                        if cmp_["speedup"] is not None else f"{'—':>8}"))
         lines.append(f"{self.candidates_per_surface} candidates per surface, seed {self.seed}; "
                      "time = shared T1 screening + the method's own work (generation excluded)")
+        lines.append(f"exact evaluations on {self.evaluator_threads} thread(s), CTCS's own stages "
+                     "on one: for the per-core speedup of SPEC §9 run `ctcs bench`")
         if self.plot is not None:
             lines.append(f"plot: {self.plot}")
         return "\n".join(lines)
@@ -107,4 +111,5 @@ def run_demo(candidates_per_surface: int = DEMO_CANDIDATES_PER_SURFACE, seed: in
         out.mkdir(parents=True, exist_ok=True)
         plot = plot_demo(records, DEMO_METHODS, out / "demo.png")
         log.info("demo: wrote %s", plot)
-    return DemoReport(tuple(records), int(candidates_per_surface), int(seed), plot)
+    return DemoReport(tuple(records), int(candidates_per_surface), int(seed), plot,
+                      evaluator_threads=int(ev.threads))
