@@ -799,6 +799,7 @@ void SolverImpl::refresh_keys() {
   watch_limit_ = -kInf;  // keys restart from path 0: rebuild the watch list
   ++epoch_;
   all_exact_epoch_ = epoch_;
+  if (m_ < settings_.lazy_rows_min_rows) return;  // the dense ratio test reads no keys
   K_->keys(r_.data() + n_, lot_.data() + n_, hit_.data() + n_, iscale_.data() + n_,
                         wflag_.data() + n_, m_, key_.data() + n_);
 }
@@ -1047,8 +1048,9 @@ void SolverImpl::iterate(LpResult& out) {
       if (m > 0) K.dot_rows(lp_.A, m, n, d_.data(), delta_.data() + n);
       theta_max = K.harris(delta_.data(), r_.data(), lot_.data(), hit_.data(), pthr_.data(), ptiny, nm,
                            rr_.data());
-      // ... phase 1, the violated ones: breakpoints, and far bounds as hard blocks
-      for (int t = 0; t < (phase1 ? nviol_ : 0); ++t) {
+      // ... the violated ones (phase 1; nviol_ is 0 in phase 2): breakpoints, and far bounds
+      // as hard blocks
+      for (int t = 0; t < nviol_; ++t) {
         const int k = vlist_[t];
         const double dk = delta_[k];
         if (std::abs(dk) <= ptiny * scale_[k]) continue;
