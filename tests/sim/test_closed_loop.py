@@ -18,6 +18,19 @@ def _loop(start, scene, robot, **kw):
     return ClosedLoop(task, q_start=q, surface=surface, scene=scene, robot=robot, **kw)
 
 
+def _hung_mass_reading(r, task):
+    """(RMS of the wrist sensor's force error, RMS of its difference from w − m a) [N], a the
+    EE's acceleration by central second differences of the recorded EE positions (500 Hz)."""
+    tr = r.trace
+    dt = float(tr.t_s[1] - tr.t_s[0])
+    p = tr.ee_position_m
+    a = (p[2:] - 2 * p[1:-1] + p[:-2]) / dt**2
+    f = tr.ee_wrench_measured[1:-1, :3]
+    w = np.asarray(task.ee_wrench[:3], dtype=float)
+    rms = lambda e: float(np.sqrt(np.mean(np.sum(e**2, axis=1))))  # noqa: E731
+    return rms(f - w), rms(f - (w - r.ee_payload_kg * a))
+
+
 def test_sticking_holds_the_end_effector_under_load(sticking_start, scene, robot):
     r = _loop(sticking_start, scene, robot).run(2.0)
     assert not r.fell
@@ -25,8 +38,12 @@ def test_sticking_holds_the_end_effector_under_load(sticking_start, scene, robot
     assert r.support_contact_fraction >= 0.95
     assert r.support_normal_force_mean_N > 1.0       # it leans on the support
     assert r.support_slip_m is not None and r.support_slip_m < 0.005
-    # The wrist sensor reads the applied load (force applied TO the EE, world axes).
-    assert r.force_rmse_N < 0.5
+    # The 20 N downward load is a hung 2.04 kg mass (SimConfig.ee_load "hung"): the wrist
+    # sensor reads the load (force applied TO the EE, world axes) less the mass's m a.
+    assert r.ee_payload_kg == pytest.approx(20.0 / 9.81)
+    assert 1e-3 < r.force_rmse_N < 0.5
+    err, resid = _hung_mass_reading(r, sticking_start[0])
+    assert resid < 0.05 * err
     assert r.mpc_failures == 0 and r.solves == 20
     assert r.support_friction == "static"
 
@@ -67,6 +84,10 @@ def test_walking_trots_along_the_surface(walking_start, scene, robot):
     assert travel[0] == pytest.approx(0.3, abs=0.03)        # 0.1 m/s for 3 s along +x
     assert r.support_contact_fraction >= 0.95               # the plate slides along the wall
     assert r.support_normal_force_mean_N > 5.0
+    # The trot shakes the hung 2.04 kg load: the sensor's error is its m a, nothing else.
+    err, resid = _hung_mass_reading(r, walking_start[0])
+    assert err == pytest.approx(r.force_rmse_N, rel=0.05) and resid < 0.05 * err
+    assert r.force_magnitude_rmse_N <= r.force_rmse_N + 1e-12
 
 
 def test_push_on_the_base_is_rejected(sticking_start, scene, robot):
@@ -97,6 +118,16 @@ def test_dropped_plans_degrade_gracefully(mode, drop_s, sticking_start, walking_
     assert not r.fell
     assert r.replans_dropped == round(drop_s / 0.1)
     assert r.ee_position_rmse_m < 0.03
+
+
+def test_an_applied_load_reads_exactly(sticking_start, scene, robot):
+    """SimConfig.ee_load "applied": the load is a massless external wrench, so the wrist
+    sensor reads it exactly; the hung mass is what makes force_rmse_N a measurement."""
+    from ctcs.sim import SimConfig
+
+    r = _loop(sticking_start, scene, robot, config=SimConfig(ee_load="applied")).run(0.5)
+    assert r.ee_payload_kg == 0.0 and r.force_rmse_N < 1e-9
+    assert not r.fell and r.ee_position_rmse_m < 0.005
 
 
 def test_lockstep_is_deterministic(sticking_start, scene, robot):

@@ -13,6 +13,7 @@ import pytest
 from ctcs.model import GO2_WIRE_ORDER
 from ctcs.model.conventions import qpos_pin_to_mj, qvel_pin_to_mj
 from ctcs.model.rotations import rpy_to_matrix
+from ctcs.twin.model import EE_PAYLOAD_BODY
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +68,9 @@ def test_twin_has_no_meshes_and_keeps_every_link(robot, twin):
     assert not np.any(m.geom_type == mujoco.mjtGeom.mjGEOM_MESH)
     links = {link.get("name") for link in ET.fromstring(robot.urdf_path.read_text()).iter("link")}
     bodies = {_body_name(m, b) for b in range(1, m.nbody)}
-    assert bodies == links  # fusestatic off: no link was merged away
+    # fusestatic off: no link was merged away; the one body the URDF lacks carries a hung load
+    assert bodies == links | {EE_PAYLOAD_BODY}
+    assert twin.ee_payload_kg == 0.0 == m.body_mass[m.body(EE_PAYLOAD_BODY).id]
     assert (m.nq, m.nv, m.nu) == (robot.nq, robot.nv, 19)
 
 
@@ -85,6 +88,8 @@ def test_per_link_inertials_are_the_urdf_ones(robot, twin):
     m = twin.model
     ref = _urdf_inertials(robot.urdf_path.read_text())
     for b in range(1, m.nbody):
+        if _body_name(m, b) == EE_PAYLOAD_BODY:   # massless without a load
+            continue
         mass, com, inertia = ref[_body_name(m, b)]
         assert m.body_mass[b] == pytest.approx(mass, rel=1e-12, abs=0.0)
         np.testing.assert_allclose(m.body_ipos[b], com, atol=1e-12)
@@ -103,6 +108,8 @@ def test_body_inertias_lump_to_pinocchio_joints(robot, twin, rng):
     masses = {j: 0.0 for j in range(1, pm.njoints)}
     for b in range(1, m.nbody):
         name = _body_name(m, b)
+        if name == EE_PAYLOAD_BODY:   # massless without a load; Pinocchio has no such frame
+            continue
         assert pm.existFrame(name, pin.FrameType.BODY), name
         j = pm.frames[pm.getFrameId(name, pin.FrameType.BODY)].parentJoint
         weld = m.body_weldid[b]

@@ -626,6 +626,33 @@ def test_task_sets_friction_and_load(robot, scene, twin_kinetic):
         TwinProcess(TwinProcessConfig(), robot=robot, scene=scene, twin=twin_kinetic)
 
 
+def test_a_downward_load_is_hung_when_the_twin_starts(robot, scene, twin):
+    """ee_load "hung": the task's 20 N downward load becomes a 2.04 kg mass in both friction
+    regimes' twins; a later load document changes only the applied rest (w − m g), so at rest
+    the end effector carries the document's wrench."""
+    from ctcs.task import preset
+
+    task = preset("paper/sticking/5/20")
+    with pytest.raises(ValueError, match="hangs 0.0 kg"):
+        TwinProcess(TwinProcessConfig(), robot=robot, scene=scene, task=task, twin=twin)
+    with pytest.raises(ValueError, match="ee_load"):
+        TwinProcessConfig(ee_load="glued")
+    with TwinProcess(TwinProcessConfig(), robot=robot, scene=scene, task=task) as p:
+        m_p = 20.0 / 9.81
+        assert p.twin.ee_payload_kg == pytest.approx(m_p)
+        assert all(t.ee_payload_kg == pytest.approx(m_p) for t in p._twins.values())
+        ee = p.twin.ee_body_id
+        np.testing.assert_allclose(p.data.xfrc_applied[ee], 0.0, atol=1e-12)  # all of it hung
+        p.set_ee_load([4.0, 0.0, -10.0, 0.0, 0.3, 0.0])
+        p.step(1)
+        np.testing.assert_allclose(p.data.xfrc_applied[ee], [4.0, 0.0, 10.0, 0.0, 0.3, 0.0],
+                                   atol=1e-12)
+    with TwinProcess(TwinProcessConfig(ee_load="applied"), robot=robot, scene=scene,
+                     task=task) as p:
+        assert p.twin.ee_payload_kg == 0.0
+        np.testing.assert_allclose(p.data.xfrc_applied[p.twin.ee_body_id], task.ee_wrench)
+
+
 # ------------------------------------------------------------------------- command line
 def _twin_cli(argv: list[str]) -> tuple[int, str]:
     from ctcs.cli.twin_cmd import add_parser

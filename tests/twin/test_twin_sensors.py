@@ -36,6 +36,63 @@ def test_wrist_ft_sensor_reads_the_applied_ee_wrench(robot, twin, rng):
         twin.set_ee_wrench(d, np.zeros(5))
 
 
+def test_hung_load_is_the_applied_load_at_rest_and_a_mass_in_motion(robot, scene, twin, rng):
+    """The "hung" realisation of a load (ctcs.loads): at rest the robot feels exactly the
+    applied wrench (same generalised forces); its mass matrix gains the payload's
+    m Jpᵀ Jp + Jωᵀ I Jω; in motion the wrist sensor reads w − m a, a the ee origin's world
+    acceleration, here by central differences of the site's velocity along the motion."""
+    from ctcs.loads import hung_mass_kg
+    from ctcs.twin import TwinParams, build_twin_model
+
+    w = np.array([6.0, -4.0, -20.0, 0.5, -0.3, 0.2])
+    m_p = hung_mass_kg(w)
+    assert m_p == pytest.approx(20.0 / 9.81)
+    hung = build_twin_model(robot, scene, support_friction="static", ee_payload_kg=m_p)
+    assert hung.ee_payload_kg == pytest.approx(m_p) and twin.ee_payload_kg == 0.0
+    assert (hung.model.nbody, hung.model.nv, hung.model.nsensordata) == (
+        twin.model.nbody, twin.model.nv, twin.model.nsensordata)
+    r = TwinParams().ee_payload_radius_m
+    site = hung.ee_site_id
+    for _ in range(3):
+        q = robot.random_configuration(rng)
+        q[2] = 5.0   # airborne: no contacts, the motion is the free dynamics
+        da, dh = twin.make_data(), hung.make_data()
+        for t, d in ((twin, da), (hung, dh)):
+            t.set_pin_state(d, q)
+            t.set_ee_wrench(d, w)
+            mujoco.mj_forward(t.model, d)
+        np.testing.assert_allclose(dh.qfrc_smooth, da.qfrc_smooth, atol=1e-9)
+        Ma, Mh = (np.zeros((twin.model.nv,) * 2) for _ in range(2))
+        mujoco.mj_fullM(twin.model, da, Ma)
+        mujoco.mj_fullM(hung.model, dh, Mh)
+        Jp, Jr = np.zeros((3, hung.model.nv)), np.zeros((3, hung.model.nv))
+        mujoco.mj_jacSite(hung.model, dh, Jp, Jr, site)
+        np.testing.assert_allclose(Mh - Ma, m_p * Jp.T @ Jp + 0.4 * m_p * r**2 * Jr.T @ Jr,
+                                   atol=1e-9)
+
+        # In motion: sensor vs w − m a, a by central differences of the site velocity.
+        v = rng.normal(size=robot.nv) * 0.3
+        hung.set_pin_state(dh, q, v)
+        mujoco.mj_forward(hung.model, dh)
+        qpos, qvel, qacc = dh.qpos.copy(), dh.qvel.copy(), dh.qacc.copy()
+        f_meas = hung.measured_ee_wrench(dh)[:3]
+        h = 1e-6
+        vel = []
+        for sgn in (1.0, -1.0):
+            d = hung.make_data()
+            d.qpos[:] = qpos
+            mujoco.mj_integratePos(hung.model, d.qpos, sgn * qvel, h)
+            d.qvel[:] = qvel + sgn * h * qacc
+            mujoco.mj_forward(hung.model, d)
+            out = np.zeros(6)
+            mujoco.mj_objectVelocity(hung.model, d, mujoco.mjtObj.mjOBJ_SITE, site, out, 0)
+            vel.append(out[3:])
+        a = (vel[0] - vel[1]) / (2 * h)
+        scale = np.linalg.norm(m_p * a) + 1.0
+        np.testing.assert_allclose(f_meas, w[:3] - m_p * a, atol=1e-4 * scale)
+        assert np.linalg.norm(f_meas - w[:3]) > 0.1     # the motion is felt
+
+
 def test_imu_in_free_fall(robot, twin, rng):
     """Airborne at rest: accelerometer reads 0 (free fall), framequat is the base
     quaternion (imu link not rotated), gyro reads the base angular velocity (base frame)."""

@@ -29,6 +29,7 @@ class SimCliError(ValueError):
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Register ``sim`` on the ``ctcs`` sub-command parsers; returns its parser."""
+    from ctcs.loads import EE_LOADS
     from ctcs.sim.config import SimConfig
 
     d = SimConfig()
@@ -50,6 +51,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    metavar="N", help=f"selection: candidates per surface (default {d.candidates_per_surface})")
     p.add_argument("--seed", type=seed, default=d.seed, metavar="S",
                    help=f"selection: sampling seed (default {d.seed})")
+    p.add_argument("--ee-load", choices=EE_LOADS, default=d.ee_load,
+                   help="the task's end-effector load in the twin: 'hung' — its downward part "
+                   "a mass hung on the end effector, whose inertia the arm and the wrist sensor "
+                   "feel; 'applied' — all of it a massless external wrench (default "
+                   f"{d.ee_load})")
     p.add_argument("--video", metavar="FILE.gif",
                    help="render the run offscreen to an animated GIF (OpenGL: EGL unless MUJOCO_GL says otherwise)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
@@ -82,7 +88,9 @@ def _text(d: dict[str, Any]) -> str:
         f"mu {d['support_mu']:g}), {d['duration_s']:.3g} s simulated, "
         + ("FELL at %.3g s" % d["fell_at_s"] if d["fell"] else "stayed up"),
         f"EE position RMSE {f(d['ee_position_rmse_m'], 1e3)} mm   force RMSE "
-        f"{f(d['force_rmse_N'])} N   base velocity mean error {f(d['base_velocity_mean_error_mps'])} m/s",
+        f"{f(d['force_rmse_N'])} N (magnitude {f(d['force_magnitude_rmse_N'])} N, "
+        f"{f(d['ee_payload_kg'])} kg hung)   base velocity mean error "
+        f"{f(d['base_velocity_mean_error_mps'])} m/s",
         f"support contact {f(d['support_contact_fraction'], 100, '.1f')} %   mean normal force "
         f"{f(d['support_normal_force_mean_N'])} N",
         f"MPC solve p50 {f(s['p50'], 1e3)} ms  p99 {f(s['p99'], 1e3)} ms  max {f(s['max'], 1e3)} ms   "
@@ -106,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         check_video_path(args.video)
     scene = load_scene(args.scene)
     cfg = SimConfig(duration_s=args.duration, candidates_per_surface=args.candidates_per_surface,
-                    seed=args.seed)
+                    seed=args.seed, ee_load=args.ee_load)
     q0, surface = _load_q0(args.q0) if args.q0 else (None, None)
     log.info("sim: %s, %.3g s", task.name or args.task, args.duration)
     res = run_sim(task, duration_s=args.duration, scene=scene, config=cfg, q_start=q0,

@@ -20,6 +20,8 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from ctcs.loads import DEFAULT_EE_LOAD, EE_LOADS
+
 log = logging.getLogger(__name__)
 
 #: Default listen endpoint of the twin (zenoh's usual port, loopback only).
@@ -77,6 +79,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                       "by the commands ('commands': each physics step waits for a fresh LowCmd_, "
                       "so a starved controller slows the simulated clock instead of leaving the "
                       "physics uncommanded; for a host too small for the stack, see docs/twin.md)")
+    p.add_argument("--ee-load", choices=EE_LOADS, default=DEFAULT_EE_LOAD,
+                   help="the task's end-effector load: 'hung' — its downward part a mass hung on "
+                   "the end effector when the twin starts (later load documents change only the "
+                   "applied rest); 'applied' — all of it a massless external wrench (default "
+                   f"{DEFAULT_EE_LOAD})")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=run_twin_command)
     return p
@@ -153,7 +160,7 @@ def run_twin_command(args: argparse.Namespace) -> int:
         except ValueError as e:
             raise TwinCliError(f"--go2-lost-command-s: {e}") from None
     cfg = TwinProcessConfig(zenoh=zcfg, can=ccfg, start_on_command=args.start_on_command,
-                            go2=go2, **({} if args.pace is None
+                            go2=go2, ee_load=args.ee_load, **({} if args.pace is None
                                         else {"command_paced": args.pace == "commands"}))
     try:
         proc = TwinProcess(cfg, robot=robot, task=task, q0=q0)
@@ -192,6 +199,7 @@ def run_twin_command(args: argparse.Namespace) -> int:
         "task": None if task is None else (task.name or task.mode),
         "support_friction": proc.twin.support_friction,
         "ee_load": load,
+        "ee_payload_kg": proc.twin.ee_payload_kg,
         "go2_lost_command_s": cfg.go2.lost_command_s,
         "zenoh_endpoint": args.zenoh_endpoint,
         "can": {"interface": ccfg.interface, "channel": ccfg.channel},

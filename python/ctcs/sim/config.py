@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ctcs.loads import DEFAULT_EE_LOAD, EE_LOADS
+
 
 class SimConfigError(ValueError):
     """A closed-loop setting is out of range; the message names it."""
@@ -57,6 +59,11 @@ class SimConfig:
     #: Walking (μ_kinetic) tasks: "explicit" — Coulomb friction μ_k f_n against the slip applied
     #: by the twin (the solver's cone makes a sliding plate hop off the surface); "solver".
     kinetic_friction: str = "explicit"
+    #: The task's end-effector load in the twin (:mod:`ctcs.loads`): "hung" — its downward part
+    #: a mass hung on the end effector, max(0, −f_z)/g [kg], whose inertia the arm and the wrist
+    #: sensor feel (the controller does not model it); "applied" — all of it a massless
+    #: external wrench (the wrist sensor then reads it exactly).
+    ee_load: str = DEFAULT_EE_LOAD
     video_fps: float = 30.0                  #: --video frame rate [1/s]
     video_width_px: int = 640                #: --video frame width [px]
     video_height_px: int = 480               #: --video frame height [px]
@@ -79,6 +86,8 @@ class SimConfig:
             raise SimConfigError(f"plate_contact: must be 'auto', 'pad' or 'box', got {self.plate_contact!r}")
         if self.kinetic_friction not in ("explicit", "solver"):
             raise SimConfigError(f"kinetic_friction: must be 'explicit' or 'solver', got {self.kinetic_friction!r}")
+        if self.ee_load not in EE_LOADS:
+            raise SimConfigError(f"ee_load: must be one of {EE_LOADS}, got {self.ee_load!r}")
         if not 0.0 < self.fall_height_fraction < 1.0:
             raise SimConfigError(
                 f"fall_height_fraction: must be in (0, 1), got {self.fall_height_fraction!r}")

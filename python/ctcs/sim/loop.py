@@ -37,6 +37,7 @@ from ctcs.scene import Scene, Surface, load_scene
 from ctcs.sim import metrics
 from ctcs.sim.config import SimConfig
 from ctcs.task import TaskSpec
+from ctcs.loads import ee_payload_kg_for
 from ctcs.twin.model import TwinModel, build_twin_model
 
 log = logging.getLogger(__name__)
@@ -104,10 +105,12 @@ class SimResult:
     support_mu: float
     plate_contact: str                #: twin plate geometry: "box", "face_pad" or "edge_pad"
     kinetic_friction: str             #: "explicit" (twin-applied Coulomb) or "solver"
+    ee_payload_kg: float              #: mass hung on the end effector (SimConfig.ee_load) [kg]
     duration_s: float                 #: simulated time actually run [s]
     fell: bool
     fell_at_s: float | None
     force_rmse_N: float
+    force_magnitude_rmse_N: float     #: RMSE of |f_meas| − |f_d| (the paper's "force RMSE") [N]
     planned_force_rmse_N: float
     ee_position_rmse_m: float
     ee_position_max_error_m: float
@@ -195,7 +198,9 @@ class ClosedLoop:
         self.twin: TwinModel = build_twin_model(self.robot, self.scene,
                                                 support_friction=self.support_friction,
                                                 plate_contact=self.plate_contact,  # type: ignore[arg-type]
-                                                kinetic_friction=self.kinetic_friction)  # type: ignore[arg-type]
+                                                kinetic_friction=self.kinetic_friction,  # type: ignore[arg-type]
+                                                ee_payload_kg=ee_payload_kg_for(task.ee_wrench,
+                                                                                self.config.ee_load))  # type: ignore[arg-type]
         dt = self.twin.model.opt.timestep
         if not math.isclose(dt, self.ccfg.loop.control_period_s, rel_tol=1e-9):
             raise SimError(f"twin step {dt} s differs from loop.control_period_s "
@@ -354,7 +359,10 @@ class ClosedLoop:
             support_mu=float(self.surface.mu_static if not walking else self.surface.mu_kinetic),
             plate_contact=self.plate_contact, kinetic_friction=self.kinetic_friction,
             duration_s=sim_t, fell=fell_at is not None, fell_at_s=fell_at,
+            ee_payload_kg=self.twin.ee_payload_kg,
             force_rmse_N=metrics.rmse(tr.ee_wrench_measured[:, :3], w_d[:3]),
+            force_magnitude_rmse_N=metrics.rmse(np.linalg.norm(tr.ee_wrench_measured[:, :3], axis=1),
+                                                float(np.linalg.norm(w_d[:3]))),
             planned_force_rmse_N=metrics.rmse(tr.ee_wrench_planned[:, :3], w_d[:3]),
             ee_position_rmse_m=metrics.rmse(tr.ee_position_m, tr.ee_position_ref_m),
             ee_position_max_error_m=float(np.max(ee_err)),

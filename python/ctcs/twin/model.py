@@ -49,6 +49,7 @@ from typing import Literal, Mapping
 import mujoco
 import numpy as np
 
+from ctcs.loads import GRAVITY_MPS2
 from ctcs.model import RobotModel, load_robot
 from ctcs.model.conventions import qpos_mj_to_pin, qpos_pin_to_mj, qvel_mj_to_pin, qvel_pin_to_mj
 from ctcs.model.description import (
@@ -79,6 +80,8 @@ SUPPORT_FRICTIONS = ("static", "kinetic")
 #: dome), the edge pad against table tops; for a twin that does not know in advance which
 #: surface it will be placed at (``ctcs twin``).
 PlateContact = Literal["box", "face_pad", "edge_pad", "by_surface"]
+EE_PAYLOAD_BODY = "ee_payload"  #: the body of the mass hung on the end effector
+
 PLATE_CONTACTS = ("box", "face_pad", "edge_pad", "by_surface")
 #: How kinetic friction on the support surfaces is realised (``support_friction="kinetic"``):
 #: "solver" — MuJoCo's friction cone; "explicit" — the surfaces are frictionless in the solver
@@ -153,6 +156,9 @@ class TwinParams:
     #: Explicit kinetic friction: regularising slip speed v_ε of F = −μ f_n v_t / √(|v_t|² + v_ε²)
     #: [m/s] (below ~v_ε the force fades linearly, which keeps it smooth through zero slip).
     explicit_friction_slip_reg_mps: float = 0.005
+    #: The hung end-effector load (``ee_payload_kg``) is a solid sphere of this radius centred
+    #: on the ``ee`` origin [m]: its rotational inertia 2/5 m r².
+    ee_payload_radius_m: float = 0.03
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,6 +202,9 @@ class TwinModel:
     #: explicit kinetic friction: surface geom id → μ_k (empty: friction from the solver)
     explicit_friction_mu: Mapping[int, float] = field(default_factory=dict)
     explicit_friction_slip_reg_mps: float = 0.005  #: see :class:`TwinParams`
+    #: mass [kg] hung on the end effector (body ``ee_payload`` at the ``ee`` origin); see
+    #: :func:`ctcs.loads.hung_mass_kg` and :meth:`set_ee_wrench`
+    ee_payload_kg: float = 0.0
 
     # ---------------------------------------------------------------- state
     def make_data(self) -> mujoco.MjData:
@@ -360,12 +369,19 @@ class TwinModel:
 
     # ---------------------------------------------------------------- loads
     def set_ee_wrench(self, data: mujoco.MjData, wrench_world: np.ndarray) -> None:
-        """Apply a wrench (6,) (force [N], moment [N·m], world axes) to the end effector
-        at the ``ee`` frame origin; it stays applied until changed."""
+        """Load the end effector with a wrench (6,) (force [N], moment [N·m], world axes,
+        applied TO the end effector at the ``ee`` frame origin); it stays until changed.
+
+        The weight of the hung mass (``ee_payload_kg``) is part of the load: the external
+        wrench applied is the rest, w − m g, so that at rest the end effector carries exactly w
+        whatever the hung mass. In motion the wrist sensor reads w − m a (a: the ``ee``
+        origin's acceleration [m/s²])."""
         w = np.asarray(wrench_world, dtype=float)
         if w.shape != (6,) or not np.all(np.isfinite(w)):
             raise ValueError(f"wrench must be 6 finite numbers, got shape {w.shape}")
-        data.xfrc_applied[self.ee_body_id] = w
+        ext = w.copy()
+        ext[:3] -= self.ee_payload_kg * np.asarray(self.model.opt.gravity, dtype=float)
+        data.xfrc_applied[self.ee_body_id] = ext
 
 
 def _strip_urdf(urdf_text: str) -> str:
@@ -423,7 +439,8 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
                     timestep_s: float = TIMESTEP_S,
                     params: TwinParams | None = None,
                     plate_contact: PlateContact = "box",
-                    kinetic_friction: KineticFriction = "solver") -> mujoco.MjSpec:
+                    kinetic_friction: KineticFriction = "solver",
+                    ee_payload_kg: float = 0.0) -> mujoco.MjSpec:
     """The twin as an (uncompiled) :class:`mujoco.MjSpec`.
 
     robot: the composite robot (default :func:`ctcs.model.load_robot`); scene: the
@@ -446,7 +463,14 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
     kinetic_friction — :data:`KineticFriction`: with "explicit" (walking tasks) the support
     surfaces are frictionless in the solver (condim 1) and the caller adds their kinetic
     friction with :meth:`TwinModel.apply_explicit_friction` before every step.
+
+    ee_payload_kg — a mass [kg] hung on the end effector: body ``ee_payload``, welded to ``ee``
+    at its origin (a solid sphere of ``params.ee_payload_radius_m``, no collision). Every twin
+    has the body, so twins that differ only in it share every size and index; 0 (the default)
+    leaves it massless. :func:`ctcs.loads.hung_mass_kg` gives the mass of a task's load.
     """
+    if not (math.isfinite(ee_payload_kg) and ee_payload_kg >= 0.0):
+        raise ValueError(f"ee_payload_kg must be a finite number >= 0, got {ee_payload_kg!r}")
     if kinetic_friction not in KINETIC_FRICTIONS:
         raise ValueError(f"kinetic_friction must be one of {KINETIC_FRICTIONS}, got {kinetic_friction!r}")
     if kinetic_friction == "explicit" and support_friction != "kinetic":
@@ -485,7 +509,7 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
     # ---- options
     o = spec.option
     o.timestep = timestep_s
-    o.gravity = [0.0, 0.0, -9.81]
+    o.gravity = [0.0, 0.0, -GRAVITY_MPS2]
     o.integrator = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
                     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                     "rk4": mujoco.mjtIntegrator.mjINT_RK4,
@@ -547,6 +571,16 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
     for frame in (EE_FRAME, PLATE_FACE_FRAME, PLATE_EDGE_FRAME):
         body(frame).add_site(name=f"{frame}_site", size=[0.005, 0, 0], rgba=[1, 0, 0, 1])
     body(IMU_LINK).add_site(name="imu_site", size=[0.005, 0, 0], rgba=[0, 1, 0, 1])
+    payload = body(EE_FRAME).add_body(name=EE_PAYLOAD_BODY, pos=[0.0, 0.0, 0.0])
+    payload.mass = float(ee_payload_kg)
+    payload.ipos, payload.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
+    payload.inertia = [0.4 * ee_payload_kg * p.ee_payload_radius_m ** 2] * 3
+    payload.explicitinertial = True
+    pg = payload.add_geom(name=EE_PAYLOAD_BODY, type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                          size=[p.ee_payload_radius_m, 0, 0],
+                          rgba=[0.3, 0.3, 0.35, 1.0 if ee_payload_kg > 0 else 0.0])
+    pg.contype = pg.conaffinity = 0
+    pg.group = 1
     _add_visual_capsules(spec, base)
 
     # ---- joints and actuators (Pinocchio tree order)
@@ -653,14 +687,15 @@ def build_twin_model(robot: RobotModel | None = None, scene: Scene | None = None
                      timestep_s: float = TIMESTEP_S,
                      params: TwinParams | None = None,
                      plate_contact: PlateContact = "box",
-                     kinetic_friction: KineticFriction = "solver") -> TwinModel:
+                     kinetic_friction: KineticFriction = "solver",
+                     ee_payload_kg: float = 0.0) -> TwinModel:
     """Compile :func:`build_twin_spec` and resolve the index maps (same arguments)."""
     robot = robot if robot is not None else load_robot()
     scene = scene if scene is not None else load_scene()
     p = params if params is not None else TwinParams()
     spec = build_twin_spec(robot, scene, support_friction=support_friction,
                            timestep_s=timestep_s, params=p, plate_contact=plate_contact,
-                           kinetic_friction=kinetic_friction)
+                           kinetic_friction=kinetic_friction, ee_payload_kg=ee_payload_kg)
     m = spec.compile()
     O = mujoco.mjtObj
 
@@ -731,6 +766,7 @@ def build_twin_model(robot: RobotModel | None = None, scene: Scene | None = None
             {oid(O.mjOBJ_GEOM, f"surface_{s.name}"): float(s.mu_kinetic) for s in scene.surfaces}
             if kinetic_friction == "explicit" else {}),
         explicit_friction_slip_reg_mps=p.explicit_friction_slip_reg_mps,
+        ee_payload_kg=float(m.body_mass[oid(O.mjOBJ_BODY, EE_PAYLOAD_BODY)]),
     )
     tm.torque_limit_Nm.setflags(write=False)
     log.info("twin compiled: nq=%d nv=%d nu=%d nbody=%d ngeom=%d, dt=%.4g s, support friction %s",

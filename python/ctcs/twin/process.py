@@ -110,6 +110,7 @@ from ctcs.twin.firmware import (
     NeroFirmware,
     NeroServoParams,
 )
+from ctcs.loads import DEFAULT_EE_LOAD, EE_LOADS, EeLoad, ee_payload_kg_for
 from ctcs.twin.model import (
     KINETIC_FRICTIONS,
     PLATE_CONTACTS,
@@ -306,6 +307,10 @@ class TwinProcessConfig:
     plate_contact: the plate's contact geometry (:data:`ctcs.twin.model.PlateContact`; default
     "by_surface": the face pad against the wall, the box against rails, the edge pad against
     table tops);
+    ee_load: how the task's end-effector load is realised (:mod:`ctcs.loads`; default
+    "hung": its downward part is a mass hung on the end effector, fixed when the twin is built;
+    a later load document changes only the applied remainder, so the end effector always
+    carries the document's wrench at rest);
     lowstate_period_steps: publish ``LowState_`` every this many physics steps (1: 500 Hz);
     truth_period_steps: publish the ground truth every this many physics steps (10: 50 Hz);
     max_lag_s: real-time mode re-anchors its clock when this far behind [s];
@@ -325,6 +330,7 @@ class TwinProcessConfig:
     support_friction: SupportFriction | None = None
     kinetic_friction: KineticFriction = "explicit"
     plate_contact: PlateContact = "by_surface"
+    ee_load: EeLoad = DEFAULT_EE_LOAD
     lowstate_period_steps: int = 1
     truth_period_steps: int = 10
     max_lag_s: float = 0.1
@@ -346,6 +352,8 @@ class TwinProcessConfig:
                              f"got {self.kinetic_friction!r}")
         if self.plate_contact not in PLATE_CONTACTS:
             raise ValueError(f"plate_contact must be one of {PLATE_CONTACTS}, got {self.plate_contact!r}")
+        if self.ee_load not in EE_LOADS:
+            raise ValueError(f"ee_load must be one of {EE_LOADS}, got {self.ee_load!r}")
         if self.support_friction is not None and self.support_friction not in SUPPORT_FRICTIONS:
             raise ValueError(f"support_friction must be None or one of {SUPPORT_FRICTIONS}, "
                              f"got {self.support_friction!r}")
@@ -480,11 +488,13 @@ class TwinProcess:
         friction = cfg.support_friction or support_friction_for(task)
         scene = scene if scene is not None else load_scene()
 
+        payload_kg = ee_payload_kg_for(task.ee_wrench, cfg.ee_load) if task is not None else 0.0
+
         def build(regime: SupportFriction) -> TwinModel:
             return build_twin_model(self.robot, scene, support_friction=regime,
                                     plate_contact=cfg.plate_contact,
                                     kinetic_friction=cfg.kinetic_friction if regime == "kinetic"
-                                    else "solver")
+                                    else "solver", ee_payload_kg=payload_kg)
 
         if twin is None:
             twin = build(friction)
@@ -494,6 +504,9 @@ class TwinProcess:
         elif twin.plate_contact != cfg.plate_contact:
             raise ValueError(f"twin has plate contact {twin.plate_contact!r}, "
                              f"this process is configured for {cfg.plate_contact!r}")
+        elif not math.isclose(twin.ee_payload_kg, payload_kg, rel_tol=1e-12, abs_tol=1e-12):
+            raise ValueError(f"twin hangs {twin.ee_payload_kg} kg on the end effector, this task "
+                             f"and ee_load={cfg.ee_load!r} need {payload_kg} kg")
         elif friction == "kinetic" and bool(twin.explicit_friction_mu) != (cfg.kinetic_friction == "explicit"):
             raise ValueError(f"twin's kinetic friction does not match kinetic_friction="
                              f"{cfg.kinetic_friction!r}")
