@@ -154,11 +154,18 @@ class Rig:
             self.frames.extend(self.bus.poll(100_000))
         return drift
 
-    def last_state(self):
-        """The LowState_ of the twin's current tick (waits for it; CRC checked)."""
-        tick = round(self.proc.time_s * 1000)
-        assert _wait(lambda: self.states and decode_lowstate(self.states[-1]).tick == tick)
-        return decode_lowstate(self.states[-1])
+    def last_state(self, retries: int = 3):
+        """The LowState_ of the twin's current tick (waits for it; CRC checked). rt/lowstate is
+        best effort (zenoh drops a sample under congestion, as DDS may on the robot): when the
+        current tick's does not come, the twin takes one more step (no new command) and the
+        next tick's is awaited, up to ``retries`` times."""
+        for _ in range(retries + 1):
+            tick = round(self.proc.time_s * 1000)
+            if _wait(lambda: self.states and decode_lowstate(self.states[-1]).tick == tick,
+                     timeout_s=1.0):
+                return decode_lowstate(self.states[-1])
+            self.proc.step(1)
+        raise AssertionError(f"no rt/lowstate of the last {retries + 1} ticks arrived")
 
     # ---- NERO side
     def arm_hold(self, q_arm: np.ndarray) -> None:
@@ -178,6 +185,17 @@ class Rig:
 @pytest.fixture()
 def rig(robot, scene, twin):
     r = Rig(robot, scene, twin)
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+@pytest.fixture()
+def rig_applied(robot, scene, twin):
+    """A rig whose end-effector loads are massless external wrenches (ee_load "applied"): for
+    the servo's and the sensor's response to a load as such, without a hung mass's inertia."""
+    r = Rig(robot, scene, twin, config={"ee_load": "applied"})
     try:
         yield r
     finally:
@@ -376,9 +394,9 @@ def test_a_stands_on_lowcmd_and_reports_state_in_wire_order(rig):
     np.testing.assert_allclose([_mj_qpos(m, d, n) for n in NERO_JOINTS], q_arm0, atol=0.01)
 
     ls = rig.last_state()  # decode_lowstate checks the CRC
-    assert ls.tick == 3000
+    assert ls.tick == round(p.time_s * 1000) >= 3000   # ms (3000 unless a sample was dropped)
     # the published bytes (the 500 Hz path) are the message path's
-    assert p.go2.lowstate_bytes(d, 3000) == encode_lowstate(p.go2.lowstate(d, 3000))
+    assert p.go2.lowstate_bytes(d, ls.tick) == encode_lowstate(p.go2.lowstate(d, ls.tick))
     for slot, name in enumerate(GO2_WIRE_ORDER):
         ms = ls.motor_state[slot]
         assert ms.q == pytest.approx(_mj_qpos(m, d, name), abs=1e-6), name
@@ -484,7 +502,8 @@ def test_d_nero_estop_over_can_damps_the_arm(rig):
     np.testing.assert_allclose(p.nero.emulator.targets(), q_now, atol=1e-9)
 
 
-def test_e_load_from_zenoh_appears_in_the_wrist_sensor(rig):
+def test_e_load_from_zenoh_appears_in_the_wrist_sensor(rig_applied):
+    rig = rig_applied
     p, robot = rig.proc, rig.robot
     rig.arm_hold(robot.nominal_stand[7:][robot.joint_order.arm_indices])
     rig.hold(0.1)
@@ -626,27 +645,33 @@ def test_task_sets_friction_and_load(robot, scene, twin_kinetic):
         TwinProcess(TwinProcessConfig(), robot=robot, scene=scene, twin=twin_kinetic)
 
 
-def test_a_downward_load_is_hung_when_the_twin_starts(robot, scene, twin):
+def test_downward_loads_are_hung(robot, scene, twin):
     """ee_load "hung": the task's 20 N downward load becomes a 2.04 kg mass in both friction
-    regimes' twins; a later load document changes only the applied rest (w − m g), so at rest
-    the end effector carries the document's wrench."""
+    regimes' twins, and each load document re-hangs the mass of its downward part and applies
+    the rest (w − m g), so at rest the end effector carries the document's wrench. The given
+    twin is not changed (the process hangs the mass on its own copy)."""
     from ctcs.task import preset
 
     task = preset("paper/sticking/5/20")
-    with pytest.raises(ValueError, match="hangs 0.0 kg"):
-        TwinProcess(TwinProcessConfig(), robot=robot, scene=scene, task=task, twin=twin)
     with pytest.raises(ValueError, match="ee_load"):
         TwinProcessConfig(ee_load="glued")
-    with TwinProcess(TwinProcessConfig(), robot=robot, scene=scene, task=task) as p:
-        m_p = 20.0 / 9.81
-        assert p.twin.ee_payload_kg == pytest.approx(m_p)
-        assert all(t.ee_payload_kg == pytest.approx(m_p) for t in p._twins.values())
+    with TwinProcess(TwinProcessConfig(), robot=robot, scene=scene, task=task, twin=twin) as p:
+        assert twin.ee_payload_kg == 0.0 and p.twin.model is not twin.model
+        assert all(t.ee_payload_kg == pytest.approx(20.0 / 9.81) for t in p._twins.values())
         ee = p.twin.ee_body_id
         np.testing.assert_allclose(p.data.xfrc_applied[ee], 0.0, atol=1e-12)  # all of it hung
         p.set_ee_load([4.0, 0.0, -10.0, 0.0, 0.3, 0.0])
         p.step(1)
-        np.testing.assert_allclose(p.data.xfrc_applied[ee], [4.0, 0.0, 10.0, 0.0, 0.3, 0.0],
+        assert all(t.ee_payload_kg == pytest.approx(10.0 / 9.81) for t in p._twins.values())
+        np.testing.assert_allclose(p.data.xfrc_applied[ee], [4.0, 0.0, 0.0, 0.0, 0.3, 0.0],
                                    atol=1e-12)
+        p.set_ee_load([0.0, 0.0, 15.0, 0.0, 0.0, 0.0])   # upward: nothing to hang
+        p.set_support_friction("kinetic")
+        p.step(1)
+        assert p.twin.support_friction == "kinetic"
+        assert all(t.ee_payload_kg == 0.0 for t in p._twins.values())
+        np.testing.assert_allclose(p.data.xfrc_applied[ee], [0.0, 0.0, 15.0, 0.0, 0.0, 0.0])
+    assert twin.ee_payload_kg == 0.0
     with TwinProcess(TwinProcessConfig(ee_load="applied"), robot=robot, scene=scene,
                      task=task) as p:
         assert p.twin.ee_payload_kg == 0.0
@@ -697,9 +722,10 @@ def test_cli_lockstep_json_summary(tmp_path):
                        *argv])
 
 
-def test_arm_servo_holds_its_target_under_a_tool_load(rig):
+def test_arm_servo_holds_its_target_under_a_tool_load(rig_applied):
     """The NERO position loop has integral action: under a steady 20 N tool load the joints
     return to their targets (a PD alone deflects ~0.1 rad at J2/J4)."""
+    rig = rig_applied
     p, robot = rig.proc, rig.robot
     q_arm = robot.nominal_stand[7:][robot.joint_order.arm_indices]
     rig.arm_hold(q_arm)
@@ -714,11 +740,31 @@ def test_arm_servo_holds_its_target_under_a_tool_load(rig):
     assert np.all(np.abs(p.nero.integral_Nm) <= cap + 1e-12)
 
 
-def test_placement_under_a_load_holds_the_placed_arm(rig):
+def test_arm_servo_settles_under_a_hung_load(rig):
+    """The same 20 N down (and 15 N sideways) with its downward part hung as a 2.04 kg mass
+    (the default): the servo, tuned without a payload, rings at ~3 Hz (±2–3 N at the wrist)
+    and settles in ~3 s (docs/twin.md); the sensor then reads the load."""
+    p, robot = rig.proc, rig.robot
+    q_arm = robot.nominal_stand[7:][robot.joint_order.arm_indices]
+    rig.arm_hold(q_arm)
+    rig.hold(0.1)
+    load = np.array([0.0, 15.0, -20.0, 0.0, 0.0, 0.0])
+    p.set_ee_load(load)
+    rig.hold(0.3)
+    assert p.twin.ee_payload_kg == pytest.approx(20.0 / 9.81)
+    ring = float(np.max(np.abs(p.twin.measured_ee_wrench(p.data)[:3] - load[:3])))
+    rig.hold(3.7)
+    err = float(np.max(np.abs(p.data.qpos[p.nero.qpos_adr] - q_arm)))
+    settled = float(np.max(np.abs(p.twin.measured_ee_wrench(p.data)[:3] - load[:3])))
+    assert err < 5e-3 and settled < 0.5 and ring > 2 * settled, (err, ring, settled)
+
+
+def test_placement_under_a_load_holds_the_placed_arm(rig_applied):
     """A placement with a new 40 N tool load (load and place in the same step): the arm's
     integral term starts at the static torque −(J_eᵀ w)_arm, so the arm stays at the placed
     joints (the same load stepped onto a servo without it deflects the arm several times
     more in the first 50 ms, see the test above)."""
+    rig = rig_applied
     import pinocchio as pin
 
     from ctcs.model.conventions import qpos_mj_to_pin

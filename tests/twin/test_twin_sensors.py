@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 import pytest
@@ -91,6 +93,28 @@ def test_hung_load_is_the_applied_load_at_rest_and_a_mass_in_motion(robot, scene
         scale = np.linalg.norm(m_p * a) + 1.0
         np.testing.assert_allclose(f_meas, w[:3] - m_p * a, atol=1e-4 * scale)
         assert np.linalg.norm(f_meas - w[:3]) > 0.1     # the motion is felt
+
+
+def test_hanging_a_mass_at_run_time_is_building_with_it(robot, scene, twin):
+    """TwinModel.hang_ee_payload on a copy gives the mass, inertia and MuJoCo's derived
+    constants that compiling the twin with that mass gives; the original stays massless."""
+    from ctcs.twin import build_twin_model
+
+    m_p = 3.7
+    built = build_twin_model(robot, scene, support_friction="static", ee_payload_kg=m_p)
+    hung = twin.copy()
+    hung.hang_ee_payload(m_p)
+    assert twin.ee_payload_kg == 0.0 and hung.ee_payload_kg == m_p == built.ee_payload_kg
+    a, b = hung.model, built.model
+    for name in ("body_mass", "body_inertia", "body_subtreemass", "body_invweight0",
+                 "dof_invweight0", "actuator_acc0", "geom_rgba"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-12,
+                                   err_msg=name)
+    hung.hang_ee_payload(0.0)
+    np.testing.assert_allclose(hung.model.dof_invweight0, twin.model.dof_invweight0, rtol=1e-12)
+    for bad in (-1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="payload mass"):
+            hung.hang_ee_payload(bad)
 
 
 def test_imu_in_free_fall(robot, twin, rng):

@@ -80,9 +80,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                       "so a starved controller slows the simulated clock instead of leaving the "
                       "physics uncommanded; for a host too small for the stack, see docs/twin.md)")
     p.add_argument("--ee-load", choices=EE_LOADS, default=DEFAULT_EE_LOAD,
-                   help="the task's end-effector load: 'hung' — its downward part a mass hung on "
-                   "the end effector when the twin starts (later load documents change only the "
-                   "applied rest); 'applied' — all of it a massless external wrench (default "
+                   help="how end-effector loads (the task's, then each load document's) are "
+                   "realised: 'hung' — the downward part a mass hung on the end effector, the rest "
+                   "applied; 'applied' — all of it a massless external wrench (default "
                    f"{DEFAULT_EE_LOAD})")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=run_twin_command)

@@ -39,6 +39,8 @@ Pinocchio does (checked at build time), so :mod:`ctcs.model.conventions` convert
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import logging
 import math
 import xml.etree.ElementTree as ET
@@ -202,9 +204,37 @@ class TwinModel:
     #: explicit kinetic friction: surface geom id → μ_k (empty: friction from the solver)
     explicit_friction_mu: Mapping[int, float] = field(default_factory=dict)
     explicit_friction_slip_reg_mps: float = 0.005  #: see :class:`TwinParams`
-    #: mass [kg] hung on the end effector (body ``ee_payload`` at the ``ee`` origin); see
-    #: :func:`ctcs.loads.hung_mass_kg` and :meth:`set_ee_wrench`
-    ee_payload_kg: float = 0.0
+    #: body ``ee_payload`` (welded to ``ee`` at its origin: the hung load) and its visual geom
+    ee_payload_body_id: int = -1
+    ee_payload_geom_id: int = -1
+    ee_payload_radius_m: float = 0.03  #: see :class:`TwinParams`
+
+    @property
+    def ee_payload_kg(self) -> float:
+        """The mass [kg] hung on the end effector (:mod:`ctcs.loads`; :meth:`hang_ee_payload`)."""
+        return float(self.model.body_mass[self.ee_payload_body_id])
+
+    def hang_ee_payload(self, mass_kg: float) -> None:
+        """Hang mass_kg [kg] (≥ 0) on the end effector: a solid sphere of
+        ``ee_payload_radius_m`` at the ``ee`` origin. This changes the model, i.e. every
+        ``mjData`` of it, from its next step on; MuJoCo's derived constants (subtree masses,
+        inverse weights) are recomputed as a compile would (tested against a twin built with
+        the mass). Call :meth:`set_ee_wrench` afterwards: its applied part depends on the mass.
+        :meth:`copy` first where other users of this model must not see it."""
+        m_kg = float(mass_kg)
+        if not (math.isfinite(m_kg) and m_kg >= 0.0):
+            raise ValueError(f"payload mass must be a finite number >= 0 kg, got {mass_kg!r}")
+        m, b = self.model, self.ee_payload_body_id
+        if m.body_mass[b] == m_kg:
+            return
+        m.body_mass[b] = m_kg
+        m.body_inertia[b] = 0.4 * m_kg * self.ee_payload_radius_m ** 2
+        m.geom_rgba[self.ee_payload_geom_id, 3] = 1.0 if m_kg > 0 else 0.0
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+
+    def copy(self) -> TwinModel:
+        """The same twin with its own copy of the ``mjModel`` (for :meth:`hang_ee_payload`)."""
+        return dataclasses.replace(self, model=copy.copy(self.model))
 
     # ---------------------------------------------------------------- state
     def make_data(self) -> mujoco.MjData:
@@ -766,7 +796,9 @@ def build_twin_model(robot: RobotModel | None = None, scene: Scene | None = None
             {oid(O.mjOBJ_GEOM, f"surface_{s.name}"): float(s.mu_kinetic) for s in scene.surfaces}
             if kinetic_friction == "explicit" else {}),
         explicit_friction_slip_reg_mps=p.explicit_friction_slip_reg_mps,
-        ee_payload_kg=float(m.body_mass[oid(O.mjOBJ_BODY, EE_PAYLOAD_BODY)]),
+        ee_payload_body_id=oid(O.mjOBJ_BODY, EE_PAYLOAD_BODY),
+        ee_payload_geom_id=oid(O.mjOBJ_GEOM, EE_PAYLOAD_BODY),
+        ee_payload_radius_m=p.ee_payload_radius_m,
     )
     tm.torque_limit_Nm.setflags(write=False)
     log.info("twin compiled: nq=%d nv=%d nu=%d nbody=%d ngeom=%d, dt=%.4g s, support friction %s",

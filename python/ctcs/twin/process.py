@@ -307,10 +307,10 @@ class TwinProcessConfig:
     plate_contact: the plate's contact geometry (:data:`ctcs.twin.model.PlateContact`; default
     "by_surface": the face pad against the wall, the box against rails, the edge pad against
     table tops);
-    ee_load: how the task's end-effector load is realised (:mod:`ctcs.loads`; default
-    "hung": its downward part is a mass hung on the end effector, fixed when the twin is built;
-    a later load document changes only the applied remainder, so the end effector always
-    carries the document's wrench at rest);
+    ee_load: how the end-effector load (the task's, then each load document's) is realised
+    (:mod:`ctcs.loads`; default "hung": its downward part a mass hung on the end effector,
+    re-hung at the step boundary where a load changes, the rest applied; the process works on
+    its own copy of a given twin's model, so the caller's twin is never changed);
     lowstate_period_steps: publish ``LowState_`` every this many physics steps (1: 500 Hz);
     truth_period_steps: publish the ground truth every this many physics steps (10: 50 Hz);
     max_lag_s: real-time mode re-anchors its clock when this far behind [s];
@@ -488,14 +488,13 @@ class TwinProcess:
         friction = cfg.support_friction or support_friction_for(task)
         scene = scene if scene is not None else load_scene()
 
-        payload_kg = ee_payload_kg_for(task.ee_wrench, cfg.ee_load) if task is not None else 0.0
-
         def build(regime: SupportFriction) -> TwinModel:
             return build_twin_model(self.robot, scene, support_friction=regime,
                                     plate_contact=cfg.plate_contact,
                                     kinetic_friction=cfg.kinetic_friction if regime == "kinetic"
-                                    else "solver", ee_payload_kg=payload_kg)
+                                    else "solver")
 
+        given = twin is not None
         if twin is None:
             twin = build(friction)
         elif twin.support_friction != friction:
@@ -504,12 +503,11 @@ class TwinProcess:
         elif twin.plate_contact != cfg.plate_contact:
             raise ValueError(f"twin has plate contact {twin.plate_contact!r}, "
                              f"this process is configured for {cfg.plate_contact!r}")
-        elif not math.isclose(twin.ee_payload_kg, payload_kg, rel_tol=1e-12, abs_tol=1e-12):
-            raise ValueError(f"twin hangs {twin.ee_payload_kg} kg on the end effector, this task "
-                             f"and ee_load={cfg.ee_load!r} need {payload_kg} kg")
         elif friction == "kinetic" and bool(twin.explicit_friction_mu) != (cfg.kinetic_friction == "explicit"):
             raise ValueError(f"twin's kinetic friction does not match kinetic_friction="
                              f"{cfg.kinetic_friction!r}")
+        if given:   # its own model: the loads hang their masses on it
+            twin = twin.copy()
         other: SupportFriction = "kinetic" if friction == "static" else "static"
         self._twins: dict[str, TwinModel] = {friction: twin, other: build(other)}
         self.twin = twin
@@ -527,7 +525,7 @@ class TwinProcess:
         self._ee_load = np.zeros(6)
         if task is not None:
             self._ee_load = np.array(task.ee_wrench, dtype=float)
-        twin.set_ee_wrench(self.data, self._ee_load)
+        self._apply_load(self._ee_load)
         mujoco.mj_forward(self.model, self.data)
 
         self._k = 0                                    # physics steps taken
@@ -755,6 +753,14 @@ class TwinProcess:
                  np.round(d.qpos[self.twin.base_qpos_adr:self.twin.base_qpos_adr + 3], 4).tolist(),
                  1e3 * backoff)
 
+    def _apply_load(self, wrench: np.ndarray) -> None:
+        """Realise the end-effector load wrench (6,) (``config.ee_load``): hang its downward
+        part's mass on both regimes' twins (when it changed), apply the rest."""
+        kg = ee_payload_kg_for(wrench, self.config.ee_load)
+        for t in self._twins.values():
+            t.hang_ee_payload(kg)
+        self.twin.set_ee_wrench(self.data, wrench)
+
     def _switch_friction(self, regime: SupportFriction) -> None:
         """Step in the twin of ``regime`` from this boundary on (same mjData; the explicit
         friction of the old regime is dropped, the new one's starts with the next step's
@@ -790,7 +796,7 @@ class TwinProcess:
                 self._switch_friction(friction)
             m = self.model
             if load is not None:   # before a placement of the same step: it holds this load
-                self.twin.set_ee_wrench(d, load)
+                self._apply_load(load)
                 self._ee_load = load
             if place is not None:
                 self._place_now(place)
