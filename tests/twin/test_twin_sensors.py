@@ -95,17 +95,24 @@ def test_hung_load_is_the_applied_load_at_rest_and_a_mass_in_motion(robot, scene
         assert np.linalg.norm(f_meas - w[:3]) > 0.1     # the motion is felt
 
 
-def test_hanging_a_mass_at_run_time_is_building_with_it(robot, scene, twin):
+def test_hanging_a_mass_at_run_time_is_compiling_with_it(robot, scene, twin):
     """TwinModel.hang_ee_payload on a copy gives the mass, inertia and MuJoCo's derived
-    constants that compiling the twin with that mass gives; the original stays massless."""
-    from ctcs.twin import build_twin_model
+    constants that MuJoCo's compiler gives a spec whose ee_payload body has that mass (a solid
+    sphere); the original stays massless."""
+    from ctcs.twin import TwinParams, build_twin_spec
+    from ctcs.twin.model import EE_PAYLOAD_BODY
 
     m_p = 3.7
-    built = build_twin_model(robot, scene, support_friction="static", ee_payload_kg=m_p)
+    spec = build_twin_spec(robot, scene, support_friction="static")
+    body = spec.body(EE_PAYLOAD_BODY)
+    body.mass = m_p
+    body.inertia = [0.4 * m_p * TwinParams().ee_payload_radius_m ** 2] * 3
+    spec.geom(EE_PAYLOAD_BODY).rgba = [0.3, 0.3, 0.35, 1.0]
+    compiled = spec.compile()
     hung = twin.copy()
     hung.hang_ee_payload(m_p)
-    assert twin.ee_payload_kg == 0.0 and hung.ee_payload_kg == m_p == built.ee_payload_kg
-    a, b = hung.model, built.model
+    assert twin.ee_payload_kg == 0.0 and hung.ee_payload_kg == m_p
+    a, b = hung.model, compiled
     for name in ("body_mass", "body_inertia", "body_subtreemass", "body_invweight0",
                  "dof_invweight0", "actuator_acc0", "geom_rgba"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-12,

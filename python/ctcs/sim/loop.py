@@ -32,12 +32,12 @@ import mujoco
 import numpy as np
 
 from ctcs.control import Controller, ControllerConfig, default_controller_config, reference_from_task
+from ctcs.loads import ee_payload_kg_for
 from ctcs.model import RobotModel, load_robot
 from ctcs.scene import Scene, Surface, load_scene
 from ctcs.sim import metrics
 from ctcs.sim.config import SimConfig
 from ctcs.task import TaskSpec
-from ctcs.loads import ee_payload_kg_for
 from ctcs.twin.model import TwinModel, build_twin_model
 
 log = logging.getLogger(__name__)
@@ -200,7 +200,7 @@ class ClosedLoop:
                                                 plate_contact=self.plate_contact,  # type: ignore[arg-type]
                                                 kinetic_friction=self.kinetic_friction,  # type: ignore[arg-type]
                                                 ee_payload_kg=ee_payload_kg_for(task.ee_wrench,
-                                                                                self.config.ee_load))  # type: ignore[arg-type]
+                                                                                self.config.ee_load))
         dt = self.twin.model.opt.timestep
         if not math.isclose(dt, self.ccfg.loop.control_period_s, rel_tol=1e-9):
             raise SimError(f"twin step {dt} s differs from loop.control_period_s "

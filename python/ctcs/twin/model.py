@@ -69,6 +69,8 @@ log = logging.getLogger(__name__)
 TIMESTEP_S = 0.002
 #: Name of the free joint on the base (the same name as Pinocchio's root joint).
 ROOT_JOINT = "root_joint"
+#: Name of the body (welded to ``ee`` at its origin) that carries a hung end-effector load.
+EE_PAYLOAD_BODY = "ee_payload"
 #: The Go2 IMU link of the URDF.
 IMU_LINK = "imu"
 
@@ -82,8 +84,6 @@ SUPPORT_FRICTIONS = ("static", "kinetic")
 #: dome), the edge pad against table tops; for a twin that does not know in advance which
 #: surface it will be placed at (``ctcs twin``).
 PlateContact = Literal["box", "face_pad", "edge_pad", "by_surface"]
-EE_PAYLOAD_BODY = "ee_payload"  #: the body of the mass hung on the end effector
-
 PLATE_CONTACTS = ("box", "face_pad", "edge_pad", "by_surface")
 #: How kinetic friction on the support surfaces is realised (``support_friction="kinetic"``):
 #: "solver" — MuJoCo's friction cone; "explicit" — the surfaces are frictionless in the solver
@@ -165,7 +165,8 @@ class TwinParams:
 
 @dataclass(frozen=True, eq=False)
 class TwinModel:
-    """A compiled twin: the constant ``mjModel`` and the index maps into it.
+    """A compiled twin: the ``mjModel`` (constant but for the hung end-effector mass,
+    :meth:`hang_ee_payload`) and the index maps into it.
 
     All index arrays are read-only ``int`` arrays; joint-indexed arrays follow the
     Pinocchio tree order (``robot.joint_order.actuated``: FL, FR, RL, RR legs, then
@@ -469,8 +470,7 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
                     timestep_s: float = TIMESTEP_S,
                     params: TwinParams | None = None,
                     plate_contact: PlateContact = "box",
-                    kinetic_friction: KineticFriction = "solver",
-                    ee_payload_kg: float = 0.0) -> mujoco.MjSpec:
+                    kinetic_friction: KineticFriction = "solver") -> mujoco.MjSpec:
     """The twin as an (uncompiled) :class:`mujoco.MjSpec`.
 
     robot: the composite robot (default :func:`ctcs.model.load_robot`); scene: the
@@ -494,13 +494,10 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
     surfaces are frictionless in the solver (condim 1) and the caller adds their kinetic
     friction with :meth:`TwinModel.apply_explicit_friction` before every step.
 
-    ee_payload_kg — a mass [kg] hung on the end effector: body ``ee_payload``, welded to ``ee``
-    at its origin (a solid sphere of ``params.ee_payload_radius_m``, no collision). Every twin
-    has the body, so twins that differ only in it share every size and index; 0 (the default)
-    leaves it massless. :func:`ctcs.loads.hung_mass_kg` gives the mass of a task's load.
+    Every twin has the massless body ``ee_payload``, welded to ``ee`` at its origin, with a
+    visual sphere of ``params.ee_payload_radius_m`` (hidden while massless), on which
+    :meth:`TwinModel.hang_ee_payload` hangs a load's mass.
     """
-    if not (math.isfinite(ee_payload_kg) and ee_payload_kg >= 0.0):
-        raise ValueError(f"ee_payload_kg must be a finite number >= 0, got {ee_payload_kg!r}")
     if kinetic_friction not in KINETIC_FRICTIONS:
         raise ValueError(f"kinetic_friction must be one of {KINETIC_FRICTIONS}, got {kinetic_friction!r}")
     if kinetic_friction == "explicit" and support_friction != "kinetic":
@@ -602,13 +599,11 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
         body(frame).add_site(name=f"{frame}_site", size=[0.005, 0, 0], rgba=[1, 0, 0, 1])
     body(IMU_LINK).add_site(name="imu_site", size=[0.005, 0, 0], rgba=[0, 1, 0, 1])
     payload = body(EE_FRAME).add_body(name=EE_PAYLOAD_BODY, pos=[0.0, 0.0, 0.0])
-    payload.mass = float(ee_payload_kg)
+    payload.mass, payload.inertia = 0.0, [0.0, 0.0, 0.0]
     payload.ipos, payload.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
-    payload.inertia = [0.4 * ee_payload_kg * p.ee_payload_radius_m ** 2] * 3
     payload.explicitinertial = True
     pg = payload.add_geom(name=EE_PAYLOAD_BODY, type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                          size=[p.ee_payload_radius_m, 0, 0],
-                          rgba=[0.3, 0.3, 0.35, 1.0 if ee_payload_kg > 0 else 0.0])
+                          size=[p.ee_payload_radius_m, 0, 0], rgba=[0.3, 0.3, 0.35, 0.0])
     pg.contype = pg.conaffinity = 0
     pg.group = 1
     _add_visual_capsules(spec, base)
@@ -719,13 +714,15 @@ def build_twin_model(robot: RobotModel | None = None, scene: Scene | None = None
                      plate_contact: PlateContact = "box",
                      kinetic_friction: KineticFriction = "solver",
                      ee_payload_kg: float = 0.0) -> TwinModel:
-    """Compile :func:`build_twin_spec` and resolve the index maps (same arguments)."""
+    """Compile :func:`build_twin_spec` and resolve the index maps (same arguments), then hang
+    ``ee_payload_kg`` [kg] on the end effector (:meth:`TwinModel.hang_ee_payload`;
+    :func:`ctcs.loads.ee_payload_kg_for` gives a task's)."""
     robot = robot if robot is not None else load_robot()
     scene = scene if scene is not None else load_scene()
     p = params if params is not None else TwinParams()
     spec = build_twin_spec(robot, scene, support_friction=support_friction,
                            timestep_s=timestep_s, params=p, plate_contact=plate_contact,
-                           kinetic_friction=kinetic_friction, ee_payload_kg=ee_payload_kg)
+                           kinetic_friction=kinetic_friction)
     m = spec.compile()
     O = mujoco.mjtObj
 
@@ -801,6 +798,7 @@ def build_twin_model(robot: RobotModel | None = None, scene: Scene | None = None
         ee_payload_radius_m=p.ee_payload_radius_m,
     )
     tm.torque_limit_Nm.setflags(write=False)
+    tm.hang_ee_payload(ee_payload_kg)
     log.info("twin compiled: nq=%d nv=%d nu=%d nbody=%d ngeom=%d, dt=%.4g s, support friction %s",
              m.nq, m.nv, m.nu, m.nbody, m.ngeom, m.opt.timestep, support_friction)
     return tm
