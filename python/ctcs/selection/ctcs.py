@@ -20,6 +20,7 @@ from ctcs.capability.evaluator import EvalStatus, LpKind
 from ctcs.config import CtcsConfig
 from ctcs.selection.context import Condition
 from ctcs.selection.grouping import complete_linkage_groups_many, dmax_order, features
+from ctcs.selection.linalg import matmul_one_thread
 
 log = logging.getLogger(__name__)
 
@@ -40,22 +41,6 @@ def _median_over_present(V: np.ndarray, present: np.ndarray) -> np.ndarray:
     med = 0.5 * (np.take_along_axis(flat, idx, axis=1)
                  + np.take_along_axis(flat, np.broadcast_to(hi, idx.shape), axis=1))
     return med.reshape(n, *V.shape[2:])
-
-
-#: OpenBLAS runs a product a @ b on one thread when m·n·k is below 2^18 (its
-#: GEMM_MULTITHREAD_THRESHOLD 4 × SMP_THRESHOLD_MIN 65536). Above, it would start its own
-#: threads, and beside the evaluator's threads (or a second bench worker) they spin on the
-#: same two cores.
-_ONE_THREAD_GEMM_FLOPS = 1 << 18
-
-
-def _matmul_one_thread(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a @ b (n, k) × (k, m), in row blocks small enough for OpenBLAS to keep on this thread."""
-    n, k = a.shape
-    rows = max(1, _ONE_THREAD_GEMM_FLOPS // max(1, k * b.shape[1]) - 1)
-    if n <= rows:
-        return a @ b
-    return np.concatenate([a[i:i + rows] @ b for i in range(0, n, rows)])
 
 
 @dataclass
@@ -155,7 +140,7 @@ class Ctcs:
     @staticmethod
     def _linear(a: Anchor, theta: np.ndarray) -> np.ndarray:
         """The anchor's first-order model V_a + ∇_θV_a·(θ − θ_a) at theta (n, 19): (n, P, L)."""
-        lin = _matmul_one_thread(theta - a.theta, a.grad.reshape(-1, a.grad.shape[-1]).T)
+        lin = matmul_one_thread(theta - a.theta, a.grad.reshape(-1, a.grad.shape[-1]).T)
         return a.value + lin.reshape(len(theta), *a.value.shape)
 
     def _predict_table(self, anchors: list[Anchor], idx: np.ndarray

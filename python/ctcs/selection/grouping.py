@@ -12,6 +12,7 @@ import numpy as np
 
 from ctcs import _core
 from ctcs.candidates import THETA_SIZE
+from ctcs.selection.linalg import matmul_one_thread
 
 #: θ blocks and their W_θ key: arm (7), base offsets (2), roll/pitch (2), footholds (8).
 _BLOCKS = (("arm_rad", 7), ("base_m", 2), ("attitude_rad", 2), ("foot_m", 8))
@@ -73,7 +74,7 @@ def pairwise_distances(X: np.ndarray) -> np.ndarray:
     diagonal, negatives from round-off clipped)."""
     X = np.asarray(X, dtype=float)
     sq = np.einsum("ij,ij->i", X, X)
-    D2 = sq[:, None] + sq[None, :] - 2.0 * (X @ X.T)
+    D2 = sq[:, None] + sq[None, :] - 2.0 * matmul_one_thread(X, X.T)
     np.fill_diagonal(D2, 0.0)
     return np.sqrt(np.maximum(D2, 0.0))
 
