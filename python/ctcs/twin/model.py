@@ -204,11 +204,11 @@ class TwinModel:
     plate_contact_geom_ids: tuple[int, ...] = ()
     #: explicit kinetic friction: surface geom id → μ_k (empty: friction from the solver)
     explicit_friction_mu: Mapping[int, float] = field(default_factory=dict)
-    explicit_friction_slip_reg_mps: float = 0.005  #: see :class:`TwinParams`
+    explicit_friction_slip_reg_mps: float = TwinParams.explicit_friction_slip_reg_mps  #: see :class:`TwinParams`
     #: body ``ee_payload`` (welded to ``ee`` at its origin: the hung load) and its visual geom
     ee_payload_body_id: int = -1
     ee_payload_geom_id: int = -1
-    ee_payload_radius_m: float = 0.03  #: see :class:`TwinParams`
+    ee_payload_radius_m: float = TwinParams.ee_payload_radius_m  #: see :class:`TwinParams`
 
     @property
     def ee_payload_kg(self) -> float:
