@@ -830,8 +830,17 @@ def test_placement_backs_out_and_holds_and_truth_is_published(rig, scene):
         cmd = p.go2_command
         np.testing.assert_allclose(cmd.q, jo.legs_tree_to_wire(q[7:][legs]), atol=1e-12)
         np.testing.assert_array_equal(cmd.dq, 0.0)
-        p.step(20 - p.counters.steps % 10)   # end on a truth step (every 10 steps)
-        assert _wait(lambda: bool(truths) and abs(truths[-1]["t_s"] - p.time_s) < 1e-9)
+        period = p.config.truth_period_steps
+        p.step(2 * period - p.counters.steps % period)   # end on a truth step
+        # ctcs/twin/truth is best effort like rt/lowstate: when this truth step's document does
+        # not come (zenoh drops a sample under congestion), the next truth step's is awaited
+        for _ in range(4):
+            if _wait(lambda: bool(truths) and abs(truths[-1]["t_s"] - p.time_s) < 1e-9,
+                     timeout_s=1.0):
+                break
+            p.step(period)
+        else:
+            raise AssertionError("no ctcs/twin/truth of the last 4 truth steps arrived")
         d = truths[-1]
         assert d["schema"] == "ctcs.twin.truth/1"
         assert len(d["q"]) == robot.nq and len(d["v"]) == robot.nv
