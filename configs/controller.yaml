@@ -72,6 +72,9 @@ tracker:
   joint_kd_per_s: 20.0
   swing_kp_per_s2: 400.0
   swing_kd_per_s: 40.0
+  ee_world_feedback: true       # arm accelerations hold the EE on p_e^d(t) in world (false: joint feedback to the plan only)
+  ee_kp_per_s2: 400.0           # EE task: J_e a + J̇_e v = kp (p_e^d(t) − p_e) + kd (v_b^d − v_e), world
+  ee_kd_per_s: 40.0
   contact_kd_per_s: 20.0        # stance contacts: J a + J̇ v = −kd J v
   support_gap_kp_per_s2: 100.0  # kinematic plate normal: n·a_c = −kd n·v_c − kp d, d = distance to the plane [m]
   # Plate normal force-controlled: n·λ = max(planned n·λ, mpc.support_force_min_N), the normal

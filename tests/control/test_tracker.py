@@ -113,6 +113,60 @@ def test_tracking_qp_meets_its_constraints(robot, q_balanced, make_mpc, make_tra
         np.testing.assert_allclose(trk.last_qp.foot_forces, plan.foot_forces[0], atol=3.0)
 
 
+@pytest.mark.parametrize("mode", ["sticking", "walking"])
+def test_arm_accelerations_hold_the_end_effector_in_world(robot, q_balanced, make_mpc,
+                                                          make_tracker, cfg, mode):
+    """With ee_world_feedback, the desired accelerations a_des move the end effector as
+    J_e a_des + J̇_e v = kp (p_e^d(t) − p_e) + kd (v_b^d − v_e) (recomputed with Pinocchio), and
+    differ from the joint-space feedback's only in the arm, by a least-norm correction (in the
+    row space of the arm's EE Jacobian); without it the EE target is not met."""
+    m, d = robot.model, robot.data
+    ee = m.getFrameId("ee")
+    walking = mode == "walking"
+    q0 = q_balanced if walking else robot.nominal_stand
+    ref = make_reference(q0, mode=mode, base_velocity_mps=[0.1, 0, 0] if walking else None,
+                         ee_wrench=[0, 0, -10, 0, 0, 0])
+    v0 = np.zeros(robot.nv)
+    v0[:3] = ref.base_velocity_mps
+    plan = _plan(make_mpc, ref, q0, v0)
+    on, off = make_tracker(ee_world_feedback=True), make_tracker(ee_world_feedback=False)
+    kp, kd = cfg.tracker.ee_kp_per_s2, cfg.tracker.ee_kd_per_s
+    rng = np.random.default_rng(11)
+    arm = np.array(robot.arm_v_indices)
+    for trk in (on, off):
+        trk.set_reference(ref)
+        trk.set_plan(plan)
+    for t in (0.006, 0.041):
+        k = int(t / plan.dt_s)
+        q = plan.q[k].copy()
+        q[:3] += rng.normal(0, 0.004, 3)            # the base off its plan: the EE with it
+        q[7:] += rng.normal(0, 0.01, robot.nv - 6)
+        v = plan.v[k] + rng.normal(0, 0.05, robot.nv)
+        on.update(t, q, v)
+        off.update(t, q, v)
+        a_on, a_off = on.last_qp.a_des, off.last_qp.a_des
+        J = pin.computeFrameJacobian(m, d, q, ee, pin.LOCAL_WORLD_ALIGNED)[:3]
+        pin.forwardKinematics(m, d, q, v, np.zeros(robot.nv))
+        pin.updateFramePlacements(m, d)
+        dJv = pin.getFrameClassicalAcceleration(m, d, ee, pin.LOCAL_WORLD_ALIGNED).linear
+        p_ref = np.asarray(ref.ee_position_m) + np.asarray(ref.base_velocity_mps) * (t - ref.t_ref_s)
+        target = (kp * (p_ref - d.oMf[ee].translation)
+                  + kd * (np.asarray(ref.base_velocity_mps) - J @ v))
+        assert np.linalg.norm(target) > 0.5          # a real correction is asked for [m/s²]
+        err_on = np.linalg.norm(J @ a_on + dJv - target)
+        err_off = np.linalg.norm(J @ a_off + dJv - target)
+        assert err_on < 1e-2 * np.linalg.norm(target), (err_on, target)   # damping λ = 1e-4
+        assert err_off > 0.1 * np.linalg.norm(target), err_off
+        others = np.setdiff1d(np.arange(robot.nv), arm)
+        np.testing.assert_allclose(a_on[others], a_off[others], atol=1e-12)
+        Ja = J[:, arm]
+        dz = a_on[arm] - a_off[arm]
+        y, *_ = np.linalg.lstsq(Ja.T, dz, rcond=None)   # dz = Ja^T y: least-norm correction
+        assert np.linalg.norm(Ja.T @ y - dz) < 1e-9 * max(1.0, np.linalg.norm(dz))
+        # both trackers' QPs still meet their constraints
+        assert on.last_qp.qp_status == off.last_qp.qp_status == "solved"
+
+
 def test_torque_limits_hold_when_binding(robot, make_mpc, make_tracker, cfg):
     """With a tight torque limit (30 % of the URDF effort) the QP still returns |τ| ≤ limit
     (it trades acceleration tracking for it) and the dynamics stay exact."""

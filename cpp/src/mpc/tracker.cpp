@@ -72,6 +72,7 @@ struct Tracker::Impl {
   std::array<pinocchio::FrameIndex, kNumFeet> foot{};
   pinocchio::FrameIndex ee = 0, plate = 0;
   std::array<std::array<int, 3>, kNumFeet> leg_cols{};  // v indices of each leg's joints
+  std::array<int, 7> arm_cols{};                        // v indices of the arm's joints (base → EE)
   VectorXd u_max, q_lo, q_hi;
 
   Reference ref;
@@ -114,7 +115,7 @@ Tracker::Impl::Impl(const std::string& urdf, const TrackerSettings& settings) : 
   const double gains[] = {s.leg_kp_Nm_per_rad, s.leg_kd_Nms_per_rad, s.swing_kp_Nm_per_rad, s.swing_kd_Nms_per_rad,
                           s.arm_kp_Nm_per_rad, s.arm_kd_Nms_per_rad, s.base_kp_per_s2, s.base_kd_per_s,
                           s.joint_kp_per_s2, s.joint_kd_per_s, s.swing_kp_per_s2, s.swing_kd_per_s,
-                          s.contact_kd_per_s};
+                          s.contact_kd_per_s, s.ee_kp_per_s2, s.ee_kd_per_s};
   for (double g : gains) require(std::isfinite(g) && g >= 0, "TrackerSettings: gains must be finite and >= 0");
   pinocchio::urdf::buildModel(urdf, pinocchio::JointModelFreeFlyer(), model);
   data = pinocchio::Data(model);
@@ -131,6 +132,13 @@ Tracker::Impl::Impl(const std::string& urdf, const TrackerSettings& settings) : 
   }
   require(model.existFrame(s.ee_frame), "Tracker: unknown end-effector frame '" + s.ee_frame + "'");
   ee = plate = model.getFrameId(s.ee_frame);
+  {
+    const auto& chain = model.supports[model.frames[ee].parentJoint];
+    int c = 0;
+    for (std::size_t a = 2; a < chain.size(); ++a, ++c)
+      if (c < 7) arm_cols[c] = model.idx_vs[chain[a]];
+    require(c == 7, "Tracker: the end effector must hang below seven 1-DoF arm joints");
+  }
   u_max = s.torque_limit_fraction * model.upperEffortLimit.tail(kNumMotors);
   q_lo = model.lowerPositionLimit.tail(kNumMotors);
   q_hi = model.upperPositionLimit.tail(kNumMotors);
@@ -347,6 +355,27 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
   const VectorXd dq = pinocchio::difference(model, q, qp_);
   a_des.head<6>() += s.base_kp_per_s2 * dq.head<6>() + s.base_kd_per_s * (vp - v).head<6>();
   a_des.tail(kNumMotors) += s.joint_kp_per_s2 * dq.tail(kNumMotors) + s.joint_kd_per_s * (vp - v).tail(kNumMotors);
+  if (s.ee_world_feedback) {
+    // The arm's desired accelerations hold the end effector on its reference in world,
+    // a_e = kp (p_e^d(t) − p_e) + kd (v_b^d − v_e), given the base's desired acceleration
+    // (the base bobs with the trot; a hung load feels the EE's acceleration). The joint-space
+    // feedback above stays in the arm's null space (damped least squares, λ = 1e-4).
+    const auto Jl = Je.topRows<3>();
+    const Vector3d pe = d.oMf[p.ee].translation(), ve = Jl * v;
+    const Vector3d dJv_e =
+        pinocchio::getFrameClassicalAcceleration(model, d, p.ee, pinocchio::LOCAL_WORLD_ALIGNED).linear();
+    const Vector3d a_e = s.ee_kp_per_s2 * (p.ref.ee_position_at(t_s) - pe) +
+                         s.ee_kd_per_s * (p.ref.base_velocity_mps - ve);
+    Eigen::Matrix<double, 3, 7> Ja;
+    for (int j = 0; j < 7; ++j) Ja.col(j) = Jl.col(p.arm_cols[j]);
+    Eigen::Matrix<double, 7, 1> a_arm;
+    for (int j = 0; j < 7; ++j) a_arm[j] = a_des[p.arm_cols[j]];
+    const Vector3d rhs = a_e - dJv_e - Jl.leftCols<6>() * a_des.head<6>() - Ja * a_arm;
+    const Eigen::Matrix<double, 7, 3> Jpinv =
+        Ja.transpose() * (Ja * Ja.transpose() + 1e-4 * Matrix3d::Identity()).inverse();
+    a_arm += Jpinv * rhs;  // = J⁺ (rhs + Ja a_arm) + (I − J⁺ Ja) a_arm
+    for (int j = 0; j < 7; ++j) a_des[p.arm_cols[j]] = a_arm[j];
+  }
 
   // QP dimensions.
   const SupportMode mode = p.ref.support.mode;

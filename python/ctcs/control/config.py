@@ -158,6 +158,9 @@ class TrackerConfig:
     joint_kd_per_s: float
     swing_kp_per_s2: float
     swing_kd_per_s: float
+    ee_world_feedback: bool
+    ee_kp_per_s2: float
+    ee_kd_per_s: float
     contact_kd_per_s: float
     support_gap_kp_per_s2: float
     support_normal_force_control: bool

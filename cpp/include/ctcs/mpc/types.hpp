@@ -195,6 +195,12 @@ struct TrackerSettings {
   double joint_kd_per_s = 20.0;
   double swing_kp_per_s2 = 400.0;
   double swing_kd_per_s = 40.0;
+  /// End effector held on its reference in world (p_e^d(t), moving at v_b^d): the arm's
+  /// desired accelerations realise J_e a + J̇_e v = kp (p_e^d − p_e) + kd (v_b^d − v_e) given
+  /// the base's [1/s², 1/s]; false: joint-space feedback to the plan only.
+  bool ee_world_feedback = false;
+  double ee_kp_per_s2 = 400.0;
+  double ee_kd_per_s = 40.0;
   double contact_kd_per_s = 20.0;         ///< stance feet: J a + J̇ v = −kd J v
   double support_gap_kp_per_s2 = 100.0;   ///< plate normal row: n·a_c = −kd n·v_c − kp d (d: distance to the plane)
   /// Plate normal direction force-controlled (n·λ = max(n·λ_plan, support_normal_force_min_N),
