@@ -83,7 +83,8 @@ tracker:
   smooth_feedforward: true      # plan accelerations/forces: linear between interval midpoints (false: hold per 50 ms interval)
   # QP weights (½ w ‖r‖²).
   w_base_acceleration: 10.0
-  w_joint_acceleration: 0.01    # low: joint accelerations are free to realise the base task (the motor PD tracks the plan's joints)
+  w_joint_acceleration: 0.01    # leg joints, low: free to realise the base task (the motor PD tracks the plan's joints)
+  w_arm_acceleration: 0.1       # arm joints: held to a_des (with ee_world_feedback, the EE's world task); 0.01 let the trot swing the arm, >= 0.4 stalls proxsuite (docs/controller.md)
   w_swing_acceleration: 100.0
   w_force_per_N2: 0.01          # contact forces − planned forces
   w_torque_per_Nm2: 0.0001

@@ -202,6 +202,7 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("smooth_feedforward", &TrackerSettings::smooth_feedforward)
       .def_readwrite("w_base_acceleration", &TrackerSettings::w_base_acceleration)
       .def_readwrite("w_joint_acceleration", &TrackerSettings::w_joint_acceleration)
+      .def_readwrite("w_arm_acceleration", &TrackerSettings::w_arm_acceleration)
       .def_readwrite("w_swing_acceleration", &TrackerSettings::w_swing_acceleration)
       .def_readwrite("w_force_per_N2", &TrackerSettings::w_force_per_N2)
       .def_readwrite("w_torque_per_Nm2", &TrackerSettings::w_torque_per_Nm2)

@@ -90,6 +90,28 @@ def test_walking_trots_along_the_surface(walking_start, scene, robot):
     assert r.force_magnitude_rmse_N <= r.force_rmse_N + 1e-12
 
 
+def test_holding_the_end_effector_in_world_quiets_the_hung_load(walking_start, scene, robot):
+    """The tracker's defaults (the arm's accelerations weighted as the base's task and
+    corrected toward the EE's world reference) against the joint-space tracking alone (the
+    arm as lightly weighted as the legs, no EE feedback): over the same 3 s trot the EE moves
+    less and so the hung mass's m a shakes the wrist sensor less."""
+    import dataclasses
+
+    from ctcs.control import default_controller_config
+
+    base = default_controller_config()
+    t = base.tracker
+    assert t.ee_world_feedback and t.w_arm_acceleration > t.w_joint_acceleration
+    joint_only = dataclasses.replace(base, tracker=dataclasses.replace(
+        t, ee_world_feedback=False, w_arm_acceleration=t.w_joint_acceleration))
+    held = _loop(walking_start, scene, robot).run(3.0)
+    loose = _loop(walking_start, scene, robot, controller_config=joint_only).run(3.0)
+    assert not held.fell and not loose.fell
+    assert held.ee_position_rmse_m < 0.6 * loose.ee_position_rmse_m, (
+        held.ee_position_rmse_m, loose.ee_position_rmse_m)
+    assert held.force_rmse_N < 0.7 * loose.force_rmse_N, (held.force_rmse_N, loose.force_rmse_N)
+
+
 def test_push_on_the_base_is_rejected(sticking_start, scene, robot):
     push = Push(start_s=0.5, duration_s=0.1, force_N=(0.0, -40.0, 0.0))  # 4 N·s, away from the support
     r = _loop(sticking_start, scene, robot, pushes=(push,)).run(2.5)

@@ -107,8 +107,8 @@ Tracker::Impl::Impl(const std::string& urdf, const TrackerSettings& settings) : 
   require(s.foot_force_min_N >= 0 && s.foot_force_min_N < s.foot_force_max_N,
           "TrackerSettings: need 0 <= foot_force_min_N < foot_force_max_N");
   require(s.torque_limit_fraction > 0 && s.torque_limit_fraction <= 1, "TrackerSettings.torque_limit_fraction must be in (0, 1]");
-  require(s.w_base_acceleration > 0 && s.w_joint_acceleration > 0 && s.w_force_per_N2 > 0 &&
-              s.w_torque_per_Nm2 > 0 && s.w_swing_acceleration >= 0,
+  require(s.w_base_acceleration > 0 && s.w_joint_acceleration > 0 && s.w_arm_acceleration > 0 &&
+              s.w_force_per_N2 > 0 && s.w_torque_per_Nm2 > 0 && s.w_swing_acceleration >= 0,
           "TrackerSettings: QP weights must be > 0");
   require(s.swing_height_m >= 0 && s.step_length_max_m > 0, "TrackerSettings: swing_height_m >= 0, step_length_max_m > 0");
   require(s.qp_eps_abs > 0 && s.qp_max_iter >= 1, "TrackerSettings: qp_eps_abs > 0, qp_max_iter >= 1");
@@ -396,10 +396,12 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
 
   MatrixXd H = MatrixXd::Zero(kNz, kNz);
   VectorXd g = VectorXd::Zero(kNz);
+  VectorXd w_a = VectorXd::Constant(nv, s.w_joint_acceleration);  // legs
+  w_a.head<6>().setConstant(s.w_base_acceleration);
+  for (int c : p.arm_cols) w_a[c] = s.w_arm_acceleration;
   for (int j = 0; j < nv; ++j) {
-    const double w = j < 6 ? s.w_base_acceleration : s.w_joint_acceleration;
-    H(j, j) += w;
-    g[j] -= w * a_des[j];
+    H(j, j) += w_a[j];
+    g[j] -= w_a[j] * a_des[j];
   }
   std::array<Vector3d, kNumFeet> a_sw;
   for (int i = 0; i < kNumFeet; ++i) {

@@ -167,6 +167,7 @@ class TrackerConfig:
     smooth_feedforward: bool
     w_base_acceleration: float
     w_joint_acceleration: float
+    w_arm_acceleration: float
     w_swing_acceleration: float
     w_force_per_N2: float
     w_torque_per_Nm2: float
@@ -297,7 +298,7 @@ def load_controller_config(path: str | Path | None = None) -> ControllerConfig:
 
     tracker = _fill(TrackerConfig, _section(raw, "tracker"), "tracker",
                     torque_limit_fraction=pos, qp_eps_abs=pos, w_base_acceleration=pos,
-                    w_joint_acceleration=pos, w_force_per_N2=pos, w_torque_per_Nm2=pos)
+                    w_joint_acceleration=pos, w_arm_acceleration=pos, w_force_per_N2=pos, w_torque_per_Nm2=pos)
     if not tracker.torque_limit_fraction <= 1:
         raise ControllerConfigError("tracker.torque_limit_fraction: must be in (0, 1]")
     if tracker.qp_max_iter < 1:

@@ -212,7 +212,8 @@ struct TrackerSettings {
   bool smooth_feedforward = true;
   // QP weights (½ w ‖r‖²).
   double w_base_acceleration = 10.0;
-  double w_joint_acceleration = 1.0;
+  double w_joint_acceleration = 1.0;       ///< leg joints
+  double w_arm_acceleration = 1.0;         ///< arm joints
   double w_swing_acceleration = 100.0;
   double w_force_per_N2 = 1.0e-2;          ///< contact forces − plan
   double w_torque_per_Nm2 = 1.0e-4;
