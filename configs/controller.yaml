@@ -72,7 +72,7 @@ tracker:
   joint_kd_per_s: 20.0
   swing_kp_per_s2: 400.0
   swing_kd_per_s: 40.0
-  ee_world_feedback: true       # arm accelerations hold the EE on p_e^d(t) in world (false: joint feedback to the plan only)
+  ee_world_feedback: true       # the arm (its accelerations and joint targets) holds the EE on p_e^d(t) in world (false: the plan's joints only)
   ee_kp_per_s2: 400.0           # EE task: J_e a + J̇_e v = kp (p_e^d(t) − p_e) + kd (v_b^d − v_e), world
   ee_kd_per_s: 40.0
   contact_kd_per_s: 20.0        # stance contacts: J a + J̇ v = −kd J v

@@ -119,7 +119,8 @@ def test_arm_accelerations_hold_the_end_effector_in_world(robot, q_balanced, mak
     """With ee_world_feedback, the desired accelerations a_des move the end effector as
     J_e a_des + J̇_e v = kp (p_e^d(t) − p_e) + kd (v_b^d − v_e) (recomputed with Pinocchio), and
     differ from the joint-space feedback's only in the arm, by a least-norm correction (in the
-    row space of the arm's EE Jacobian); without it the EE target is not met."""
+    row space of the arm's EE Jacobian); without it the EE target is not met. The arm's joint
+    targets are corrected the same way, in position."""
     m, d = robot.model, robot.data
     ee = m.getFrameId("ee")
     walking = mode == "walking"
@@ -165,6 +166,22 @@ def test_arm_accelerations_hold_the_end_effector_in_world(robot, q_balanced, mak
         assert np.linalg.norm(Ja.T @ y - dz) < 1e-9 * max(1.0, np.linalg.norm(dz))
         # both trackers' QPs still meet their constraints
         assert on.last_qp.qp_status == off.last_qp.qp_status == "solved"
+        # The arm's joint targets: on the measured base, the plan's arm joints miss p_e^d(t);
+        # the corrected targets put the EE there (one Newton step: the miss shrinks by ≥ 20×).
+        # The legs' targets are the same.
+        c_on, c_off = on.update(t, q, v), off.update(t, q, v)
+        legs = np.setdiff1d(np.arange(robot.nv - 6), arm - 6)
+        np.testing.assert_array_equal(np.asarray(c_on.q_des)[legs], np.asarray(c_off.q_des)[legs])
+
+        def ee_miss(q_arm):
+            qm = q.copy()
+            qm[arm + 1] = q_arm
+            pin.framesForwardKinematics(m, d, qm)
+            return np.linalg.norm(d.oMf[ee].translation - p_ref)
+
+        miss_plan = ee_miss(np.asarray(c_off.q_des)[arm - 6])
+        miss_on = ee_miss(np.asarray(c_on.q_des)[arm - 6])
+        assert miss_plan > 1e-3 and miss_on < 0.05 * miss_plan, (miss_plan, miss_on)
 
 
 def test_torque_limits_hold_when_binding(robot, make_mpc, make_tracker, cfg):
@@ -281,4 +298,14 @@ def test_tracker_holds_past_the_plan_horizon(robot, make_mpc, make_tracker):
     t_end = plan.t0_s + plan.dt_s * (plan.knots - 1)
     cmd = trk.update(t_end + 0.5, plan.q[-1], np.zeros(robot.nv))
     assert cmd.status == "optimal" and np.all(np.isfinite(cmd.tau_ff))
-    np.testing.assert_allclose(cmd.q_des, plan.q[-1][7:], atol=1e-9)
+    # the legs hold the last knot; the arm too, up to its world correction (the plan's EE miss
+    # of its reference, a fraction of a millimetre here)
+    arm = np.array(robot.arm_v_indices) - 6
+    legs = np.setdiff1d(np.arange(robot.nv - 6), arm)
+    np.testing.assert_allclose(np.asarray(cmd.q_des)[legs], plan.q[-1][7:][legs], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(cmd.q_des)[arm], plan.q[-1][7:][arm], atol=1e-3)
+    off = make_tracker(ee_world_feedback=False)
+    off.set_reference(ref)
+    off.set_plan(plan)
+    np.testing.assert_allclose(off.update(t_end + 0.5, plan.q[-1], np.zeros(robot.nv)).q_des,
+                               plan.q[-1][7:], atol=1e-9)

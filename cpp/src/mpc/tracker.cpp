@@ -552,6 +552,31 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
   // Joint targets: plan, except swing legs (IK of the swing-foot reference at the measured base).
   cmd.q_des = qp_.tail(kNumMotors);
   cmd.qd_des = vp.tail(kNumMotors);
+  if (s.ee_world_feedback) {
+    // The arm's joint targets follow the same world task: the plan's arm joints, moved by one
+    // damped least-squares step so that, on the measured base, the EE sits at p_e^d(t) and
+    // moves at v_b^d (a position-servoed arm gets base-compensated targets; the motor PD of a
+    // torque-controlled one then agrees with the QP's a_des).
+    VectorXd qm = q, vm = v;
+    for (int j = 0; j < 7; ++j) {
+      const int c = p.arm_cols[j];
+      qm[c + 1] = qp_[c + 1];
+      vm[c] = vp[c];
+    }
+    MatrixXd J = MatrixXd::Zero(6, nv);
+    pinocchio::computeFrameJacobian(model, d, qm, p.ee, pinocchio::LOCAL_WORLD_ALIGNED, J);
+    const Vector3d pm = pinocchio::updateFramePlacement(model, d, p.ee).translation();
+    Eigen::Matrix<double, 3, 7> Ja;
+    for (int j = 0; j < 7; ++j) Ja.col(j) = J.block<3, 1>(0, p.arm_cols[j]);
+    const Eigen::Matrix<double, 7, 3> Jpinv =
+        Ja.transpose() * (Ja * Ja.transpose() + 1e-4 * Matrix3d::Identity()).inverse();
+    const Eigen::Matrix<double, 7, 1> dqa = Jpinv * (p.ref.ee_position_at(t_s) - pm);
+    const Eigen::Matrix<double, 7, 1> dva = Jpinv * (p.ref.base_velocity_mps - J.topRows<3>() * vm);
+    for (int j = 0; j < 7; ++j) {
+      cmd.q_des[p.arm_cols[j] - 6] += dqa[j];
+      cmd.qd_des[p.arm_cols[j] - 6] += dva[j];
+    }
+  }
   VectorXd qik = q;
   for (int i = 0; i < kNumFeet; ++i) {
     if (stance[i]) continue;

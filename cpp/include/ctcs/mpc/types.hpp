@@ -197,7 +197,8 @@ struct TrackerSettings {
   double swing_kd_per_s = 40.0;
   /// End effector held on its reference in world (p_e^d(t), moving at v_b^d): the arm's
   /// desired accelerations realise J_e a + J̇_e v = kp (p_e^d − p_e) + kd (v_b^d − v_e) given
-  /// the base's [1/s², 1/s]; false: joint-space feedback to the plan only.
+  /// the base's [1/s², 1/s], and its joint targets put the EE on p_e^d(t) on the measured base;
+  /// false: joint-space feedback to the plan only.
   bool ee_world_feedback = false;
   double ee_kp_per_s2 = 400.0;
   double ee_kd_per_s = 40.0;
