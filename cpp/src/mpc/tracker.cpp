@@ -38,6 +38,18 @@ void require(bool ok, const std::string& msg) {
   if (!ok) throw std::invalid_argument(msg);
 }
 
+/// Damping of the arm's least-squares steps onto the EE's world task [m²] (J_a J_aᵀ + λ I).
+constexpr double kArmDampingM2 = 1e-4;
+
+/// The arm's columns of the EE's linear Jacobian rows (3, nv) and their damped pseudo-inverse
+/// J_aᵀ (J_a J_aᵀ + λ I)⁻¹ (7, 3).
+Eigen::Matrix<double, 7, 3> arm_damped_pinv(const Eigen::Ref<const MatrixXd>& J_lin,
+                                            const std::array<int, 7>& arm_cols,
+                                            Eigen::Matrix<double, 3, 7>& Ja) {
+  for (int j = 0; j < 7; ++j) Ja.col(j) = J_lin.col(arm_cols[j]);
+  return Ja.transpose() * (Ja * Ja.transpose() + kArmDampingM2 * Matrix3d::Identity()).inverse();
+}
+
 const char* qp_status_name(proxsuite::proxqp::QPSolverOutput s) {
   using proxsuite::proxqp::QPSolverOutput;
   switch (s) {
@@ -359,7 +371,7 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
     // The arm's desired accelerations hold the end effector on its reference in world,
     // a_e = kp (p_e^d(t) − p_e) + kd (v_b^d − v_e), given the base's desired acceleration
     // (the base bobs with the trot; a hung load feels the EE's acceleration). The joint-space
-    // feedback above stays in the arm's null space (damped least squares, λ = 1e-4).
+    // feedback above stays in the arm's null space (damped least squares, kArmDampingM2).
     const auto Jl = Je.topRows<3>();
     const Vector3d pe = d.oMf[p.ee].translation(), ve = Jl * v;
     const Vector3d dJv_e =
@@ -367,12 +379,10 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
     const Vector3d a_e = s.ee_kp_per_s2 * (p.ref.ee_position_at(t_s) - pe) +
                          s.ee_kd_per_s * (p.ref.base_velocity_mps - ve);
     Eigen::Matrix<double, 3, 7> Ja;
-    for (int j = 0; j < 7; ++j) Ja.col(j) = Jl.col(p.arm_cols[j]);
+    const Eigen::Matrix<double, 7, 3> Jpinv = arm_damped_pinv(Jl, p.arm_cols, Ja);
     Eigen::Matrix<double, 7, 1> a_arm;
     for (int j = 0; j < 7; ++j) a_arm[j] = a_des[p.arm_cols[j]];
     const Vector3d rhs = a_e - dJv_e - Jl.leftCols<6>() * a_des.head<6>() - Ja * a_arm;
-    const Eigen::Matrix<double, 7, 3> Jpinv =
-        Ja.transpose() * (Ja * Ja.transpose() + 1e-4 * Matrix3d::Identity()).inverse();
     a_arm += Jpinv * rhs;  // = J⁺ (rhs + Ja a_arm) + (I − J⁺ Ja) a_arm
     for (int j = 0; j < 7; ++j) a_des[p.arm_cols[j]] = a_arm[j];
   }
@@ -567,9 +577,7 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
     pinocchio::computeFrameJacobian(model, d, qm, p.ee, pinocchio::LOCAL_WORLD_ALIGNED, J);
     const Vector3d pm = pinocchio::updateFramePlacement(model, d, p.ee).translation();
     Eigen::Matrix<double, 3, 7> Ja;
-    for (int j = 0; j < 7; ++j) Ja.col(j) = J.block<3, 1>(0, p.arm_cols[j]);
-    const Eigen::Matrix<double, 7, 3> Jpinv =
-        Ja.transpose() * (Ja * Ja.transpose() + 1e-4 * Matrix3d::Identity()).inverse();
+    const Eigen::Matrix<double, 7, 3> Jpinv = arm_damped_pinv(J.topRows<3>(), p.arm_cols, Ja);
     const Eigen::Matrix<double, 7, 1> dqa = Jpinv * (p.ref.ee_position_at(t_s) - pm);
     const Eigen::Matrix<double, 7, 1> dva = Jpinv * (p.ref.base_velocity_mps - J.topRows<3>() * vm);
     for (int j = 0; j < 7; ++j) {
