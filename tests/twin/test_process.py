@@ -740,6 +740,38 @@ def test_arm_servo_holds_its_target_under_a_tool_load(rig_applied):
     assert np.all(np.abs(p.nero.integral_Nm) <= cap + 1e-12)
 
 
+def test_arm_servo_integral_reaches_the_torque_limit(rig_applied):
+    """The servo's integral term is bounded by the torque limit itself (anti-windup at the
+    actuator's saturation), not below it. A 40 N upward tool load needs 60 % of J2's limit
+    from the integral (its gravity feed-forward takes the arm's weight, which the load
+    partly cancels: 34 % in all): it is held at the target. A cap at half the limit left the
+    rest to the P term, a sag of (τ − cap)/kp (11 mm at the tool for sticking/8/50 on the
+    onboard stack, docs/twin.md)."""
+    import pinocchio as pin
+
+    from ctcs.model.conventions import qpos_mj_to_pin
+
+    rig = rig_applied
+    p, robot = rig.proc, rig.robot
+    q_arm = robot.nominal_stand[7:][robot.joint_order.arm_indices]
+    rig.arm_hold(q_arm)
+    rig.hold(0.1)
+    load = np.array([0.0, 0.0, 40.0, 0.0, 0.0, 0.0])
+    J = pin.computeFrameJacobian(robot.model, robot.model.createData(),
+                                 qpos_mj_to_pin(p.data.qpos), robot.ee_frame_id,
+                                 pin.LOCAL_WORLD_ALIGNED)
+    v_idx = [robot.v_index(f"nero_joint{i}") for i in range(1, 8)]
+    share = np.abs((J.T @ load)[v_idx]) / p.nero.torque_limit_Nm
+    k = int(np.argmax(share))
+    assert share[k] > 0.55, share                         # beyond half the limit
+    p.set_ee_load(load)
+    rig.hold(2.0)
+    assert p.data.qpos[2] > 0.2                           # still standing
+    err = float(np.max(np.abs(p.data.qpos[p.nero.qpos_adr] - q_arm)))
+    assert err < 2e-3, err
+    assert abs(p.nero.integral_Nm[k]) > 0.5 * p.nero.torque_limit_Nm[k]
+
+
 def test_arm_servo_settles_under_a_hung_load(rig):
     """The same 20 N down (and 15 N sideways) with its downward part hung as a 2.04 kg mass
     (the default): the servo, tuned without a payload, rings at ~3 Hz (±2–3 N at the wrist)

@@ -32,7 +32,7 @@ with g_arm the arm rows of Pinocchio's generalized gravity at the measured confi
 (base attitude included). The integral term is the servo's integral action (a position
 loop holds its target under a steady load: a 20 N end-effector load otherwise deflects a
 PD arm by ~0.1 rad, 3 cm at the tool); it is clamped to ±``integral_limit_fraction`` of the
-torque limit (anti-windup) and reset whenever the joints leave the position loop. Without targets (a disabled joint, or e-stop) the joints are
+torque limit (anti-windup; 1 by default: at the actuator's saturation) and reset whenever the joints leave the position loop. Without targets (a disabled joint, or e-stop) the joints are
 only damped: τ = −kd_damp dq. The emulator is fed the measured q, dq and the motor
 current τ / K_t (K_t: ``torque_constant_Nm_per_A``, ESTIMATED).
 """
@@ -119,7 +119,9 @@ class NeroServoParams:
     ki_Nm_per_rad_s: integral gain of the position loop [N·m/(rad·s)]: kp / 0.2 s, an
     integral time well above the PD's 1/ω (≤ 0.02 s), so the loop stays a damped PD with a
     slow integral. ESTIMATED: the firmware's loop gains are not public;
-    integral_limit_fraction: |ki ∫e| ≤ this × the joint's torque limit (anti-windup);
+    integral_limit_fraction: |ki ∫e| ≤ this × the joint's torque limit (anti-windup; 1: the
+    integral may take all the drive can give, so a load within the limits is held without
+    sag; 0.5 left 11 mm at the tool under sticking/8/50's 50 N);
     damping_kd_Nms_per_rad: damping without targets (e-stop, disabled): from the nominal
     posture J2 gives way under gravity at ≈ 1.2 rad/s (measured) instead of dropping;
     torque_constant_Nm_per_A: joint torque per motor current [N·m/A] for the 0x251-0x257
@@ -129,7 +131,7 @@ class NeroServoParams:
     kp_Nm_per_rad: tuple[float, ...] = (100.0, 100.0, 80.0, 80.0, 30.0, 30.0, 30.0)
     kd_Nms_per_rad: tuple[float, ...] = (4.0, 4.0, 3.0, 3.0, 0.8, 0.8, 0.8)
     ki_Nm_per_rad_s: tuple[float, ...] = (500.0, 500.0, 400.0, 400.0, 150.0, 150.0, 150.0)
-    integral_limit_fraction: float = 0.5
+    integral_limit_fraction: float = 1.0
     damping_kd_Nms_per_rad: tuple[float, ...] = (5.0, 5.0, 5.0, 5.0, 1.0, 1.0, 1.0)
     torque_constant_Nm_per_A: tuple[float, ...] = (1.0,) * 7
 
