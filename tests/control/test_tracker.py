@@ -184,6 +184,43 @@ def test_arm_accelerations_hold_the_end_effector_in_world(robot, q_balanced, mak
         assert miss_plan > 1e-3 and miss_on < 0.05 * miss_plan, (miss_plan, miss_on)
 
 
+def test_end_effector_world_task_saturates_far_from_its_reference(robot, make_mpc, make_tracker,
+                                                                  cfg):
+    """A reference 0.3 m from where the plan holds the end effector (a transient, a fall): the
+    world task sees its error saturated at 2 cm, so the arm's joint targets move the EE by
+    ~2 cm toward it, not 0.3 m, and the EE acceleration asked for is kp · 2 cm."""
+    m, d = robot.model, robot.data
+    ee = m.getFrameId("ee")
+    q0 = robot.nominal_stand
+    ref = make_reference(q0, ee_wrench=[0, 0, -10, 0, 0, 0])
+    plan = _plan(make_mpc, ref, q0, np.zeros(robot.nv))
+    far = make_reference(q0, ee_wrench=[0, 0, -10, 0, 0, 0],
+                         ee_position_m=np.asarray(ref.ee_position_m) + [0.0, 0.3, 0.0])
+    trk = make_tracker()
+    trk.set_reference(far)
+    trk.set_plan(plan)
+    q, v = plan.q[0].copy(), np.zeros(robot.nv)
+    cmd = trk.update(0.0, q, v)
+    assert cmd.status == "optimal"
+    arm = np.array(robot.arm_v_indices)
+
+    def ee_at(q_arm):
+        qm = q.copy()
+        qm[arm + 1] = q_arm
+        pin.framesForwardKinematics(m, d, qm)
+        return d.oMf[ee].translation.copy()
+
+    p_plan = ee_at(q[arm + 1])
+    step = ee_at(np.asarray(cmd.q_des)[arm - 6]) - p_plan
+    toward = (np.asarray(far.ee_position_m) - p_plan) / np.linalg.norm(np.asarray(far.ee_position_m) - p_plan)
+    assert 0.015 < step @ toward < 0.021 and np.linalg.norm(step) < 0.022, step
+    J = pin.computeFrameJacobian(m, d, q, ee, pin.LOCAL_WORLD_ALIGNED)[:3]
+    pin.forwardKinematics(m, d, q, v, np.zeros(robot.nv))
+    dJv = pin.getFrameClassicalAcceleration(m, d, ee, pin.LOCAL_WORLD_ALIGNED).linear
+    a_e = J @ trk.last_qp.a_des + dJv
+    assert np.linalg.norm(a_e) == pytest.approx(cfg.tracker.ee_kp_per_s2 * 0.02, rel=0.02)
+
+
 def test_torque_limits_hold_when_binding(robot, make_mpc, make_tracker, cfg):
     """With a tight torque limit (30 % of the URDF effort) the QP still returns |τ| ≤ limit
     (it trades acceleration tracking for it) and the dynamics stay exact."""

@@ -40,6 +40,16 @@ void require(bool ok, const std::string& msg) {
 
 /// Damping of the arm's least-squares steps onto the EE's world task [m²] (J_a J_aᵀ + λ I).
 constexpr double kArmDampingM2 = 1e-4;
+/// The EE's world task sees its position and velocity errors saturated at these norms [m, m/s]
+/// (a fall or a transient must not swing the arm at full gain; tracking errors are ~mm).
+constexpr double kEeErrorMaxM = 0.02;
+constexpr double kEeVelocityErrorMaxMps = 0.2;
+
+/// e scaled down to norm ≤ max_norm (same direction).
+Vector3d saturated(const Vector3d& e, double max_norm) {
+  const double n = e.norm();
+  return n > max_norm ? Vector3d(e * (max_norm / n)) : e;
+}
 
 /// The arm's columns of the EE's linear Jacobian rows (3, nv) and their damped pseudo-inverse
 /// J_aᵀ (J_a J_aᵀ + λ I)⁻¹ (7, 3).
@@ -376,8 +386,8 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
     const Vector3d pe = d.oMf[p.ee].translation(), ve = Jl * v;
     const Vector3d dJv_e =
         pinocchio::getFrameClassicalAcceleration(model, d, p.ee, pinocchio::LOCAL_WORLD_ALIGNED).linear();
-    const Vector3d a_e = s.ee_kp_per_s2 * (p.ref.ee_position_at(t_s) - pe) +
-                         s.ee_kd_per_s * (p.ref.base_velocity_mps - ve);
+    const Vector3d a_e = s.ee_kp_per_s2 * saturated(p.ref.ee_position_at(t_s) - pe, kEeErrorMaxM) +
+                         s.ee_kd_per_s * saturated(p.ref.base_velocity_mps - ve, kEeVelocityErrorMaxMps);
     Eigen::Matrix<double, 3, 7> Ja;
     const Eigen::Matrix<double, 7, 3> Jpinv = arm_damped_pinv(Jl, p.arm_cols, Ja);
     Eigen::Matrix<double, 7, 1> a_arm;
@@ -578,8 +588,9 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
     const Vector3d pm = pinocchio::updateFramePlacement(model, d, p.ee).translation();
     Eigen::Matrix<double, 3, 7> Ja;
     const Eigen::Matrix<double, 7, 3> Jpinv = arm_damped_pinv(J.topRows<3>(), p.arm_cols, Ja);
-    const Eigen::Matrix<double, 7, 1> dqa = Jpinv * (p.ref.ee_position_at(t_s) - pm);
-    const Eigen::Matrix<double, 7, 1> dva = Jpinv * (p.ref.base_velocity_mps - J.topRows<3>() * vm);
+    const Eigen::Matrix<double, 7, 1> dqa = Jpinv * saturated(p.ref.ee_position_at(t_s) - pm, kEeErrorMaxM);
+    const Eigen::Matrix<double, 7, 1> dva =
+        Jpinv * saturated(p.ref.base_velocity_mps - J.topRows<3>() * vm, kEeVelocityErrorMaxMps);
     for (int j = 0; j < 7; ++j) {
       cmd.q_des[p.arm_cols[j] - 6] += dqa[j];
       cmd.qd_des[p.arm_cols[j] - 6] += dva[j];
