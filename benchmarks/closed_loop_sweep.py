@@ -1,0 +1,161 @@
+"""Closed-loop outcome of the selections over the task grid (a benchmark, not a test).
+
+    python benchmarks/closed_loop_sweep.py [--json] [--modes M ...] [--directions K ...]
+        [--magnitudes N ...] [--duration S] [--jobs J] [--set SECTION.KEY=VALUE ...] [--out FILE]
+
+For every condition ``paper/<mode>/<direction>/<magnitude>`` this runs what ``ctcs sim`` runs
+(the ``SimConfig`` defaults: CTCS selection with 200 candidates per surface, seed 0, the
+downward load hung as a mass) for ``--duration`` simulated seconds (default 4) and records
+the surface, whether and when the robot fell, the EE position RMSE [mm], the share of ticks
+with the plate on its support, the wrist's force-magnitude RMSE [N] and the MPC failures.
+
+A condition is *held* when the robot did not fall, the EE RMSE is below ``HELD_EE_RMSE_MM``
+and the plate touched its support in at least ``HELD_CONTACT_SHARE`` of the ticks. Printed
+per mode: runs, conditions without a certified selection, falls, held, falls per magnitude,
+and the median EE RMSE of the runs that did not fall.
+
+``--set`` overrides a field of configs/controller.yaml for the run (A/B comparisons), e.g.
+``--set tracker.ee_world_feedback=false --set tracker.w_arm_acceleration=0.01`` (the tracker
+before 2026-12-24). ``--out`` writes one JSON line per condition. Runs are deterministic
+(lockstep), so the figures do not depend on the machine's load; ``--jobs`` only sets how
+many run at once (default 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import statistics
+import sys
+import time
+from collections import Counter
+from multiprocessing import Pool
+
+#: A run is "held" below this EE position RMSE [mm] ...
+HELD_EE_RMSE_MM = 10.0
+#: ... and with the plate on its support in at least this share of the ticks.
+HELD_CONTACT_SHARE = 0.5
+
+MODES = ("sticking", "walking")
+MAGNITUDES_N = (5, 10, 20, 30, 40, 50, 60, 70)
+
+
+def _parse_set(items: list[str]) -> list[tuple[str, str, object]]:
+    out = []
+    for item in items:
+        key, sep, raw = item.partition("=")
+        section, dot, field = key.partition(".")
+        if not sep or not dot or not field:
+            raise SystemExit(f"--set: expected SECTION.KEY=VALUE, got {item!r}")
+        low = raw.strip().lower()
+        value: object = (True if low == "true" else False if low == "false" else None)
+        if value is None:
+            try:
+                value = int(raw) if raw.strip().lstrip("-").isdigit() else float(raw)
+            except ValueError:
+                raise SystemExit(f"--set {key}: expected a number or true/false, got {raw!r}")
+        out.append((section, field, value))
+    return out
+
+
+def _controller_config(overrides: list[tuple[str, str, object]]):
+    from ctcs.control import default_controller_config
+
+    cfg = default_controller_config()
+    for section, field, value in overrides:
+        sec = getattr(cfg, section, None)
+        if sec is None or not dataclasses.is_dataclass(sec):
+            raise SystemExit(f"--set: unknown section {section!r}")
+        if field not in {f.name for f in dataclasses.fields(sec)}:
+            raise SystemExit(f"--set: {section} has no field {field!r}")
+        if isinstance(getattr(sec, field), float) and isinstance(value, int):
+            value = float(value)
+        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(sec, **{field: value})})
+    return cfg
+
+
+def _run(job: tuple[str, float, list]) -> dict:
+    name, duration_s, overrides = job
+    from ctcs.sim import ClosedLoop, SimError
+    from ctcs.task import preset
+
+    t0 = time.perf_counter()
+    try:
+        r = ClosedLoop(preset(name), controller_config=_controller_config(overrides)).run(
+            duration_s, keep_trace=False).to_dict()
+    except SimError as e:   # no certified selection for this condition
+        return {"name": name, "error": str(e), "wall_s": time.perf_counter() - t0}
+    held = (not r["fell"] and r["ee_position_rmse_m"] * 1e3 < HELD_EE_RMSE_MM
+            and r["support_contact_fraction"] >= HELD_CONTACT_SHARE)
+    return {"name": name, "surface": r["surface"], "fell": r["fell"], "fell_at_s": r["fell_at_s"],
+            "held": held, "ee_rmse_mm": r["ee_position_rmse_m"] * 1e3,
+            "contact_share": r["support_contact_fraction"],
+            "force_magnitude_rmse_N": r["force_magnitude_rmse_N"],
+            "mpc_failures": r["mpc_failures"], "wall_s": time.perf_counter() - t0}
+
+
+def _summary(rows: list[dict], mode: str) -> dict:
+    rs = [r for r in rows if f"/{mode}/" in r["name"]]
+    ran = [r for r in rs if "error" not in r]
+    standing = [r["ee_rmse_mm"] for r in ran if not r["fell"]]
+    falls = Counter(int(r["name"].rsplit("/", 1)[1]) for r in ran if r["fell"])
+    return {"conditions": len(rs), "no_certified_selection": len(rs) - len(ran), "ran": len(ran),
+            "fell": sum(r["fell"] for r in ran), "held": sum(r["held"] for r in ran),
+            "falls_by_magnitude_N": {str(k): falls.get(k, 0) for k in sorted(
+                {int(r["name"].rsplit("/", 1)[1]) for r in ran})},
+            "ee_rmse_mm_median_not_fallen": statistics.median(standing) if standing else None,
+            "fallen": sorted(r["name"] for r in ran if r["fell"])}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES))
+    ap.add_argument("--directions", nargs="+", type=int, default=list(range(14)))
+    ap.add_argument("--magnitudes", nargs="+", type=float, default=list(MAGNITUDES_N),
+                    help="load magnitudes [N]")
+    ap.add_argument("--duration", type=float, default=4.0, help="simulated seconds per run")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    ap.add_argument("--out", help="one JSON line per condition")
+    ap.add_argument("--json", action="store_true", help="print one JSON document")
+    a = ap.parse_args(argv)
+    if not a.duration > 0 or a.jobs < 1:
+        ap.error("--duration must be > 0 and --jobs >= 1")
+    overrides = _parse_set(a.set)
+    _controller_config(overrides)          # fail early on a bad --set
+    names = [f"paper/{m}/{k}/{f:g}" for m in a.modes for k in a.directions for f in a.magnitudes]
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    t0 = time.perf_counter()
+    rows: list[dict] = []
+    out = open(a.out, "w") if a.out else None
+    with Pool(a.jobs) as pool:
+        for i, row in enumerate(pool.imap_unordered(_run, [(n, a.duration, overrides) for n in names])):
+            rows.append(row)
+            if out:
+                out.write(json.dumps(row) + "\n")
+                out.flush()
+            print(f"[{i + 1}/{len(names)}] {row['name']}: "
+                  + (row["error"] if "error" in row else
+                     f"{'FELL' if row['fell'] else 'held' if row['held'] else 'not held'}, "
+                     f"EE {row['ee_rmse_mm']:.2f} mm, contact {row['contact_share']:.0%}"),
+                  file=sys.stderr)
+    if out:
+        out.close()
+    doc = {"benchmark": "closed_loop_sweep", "duration_s": a.duration, "set": a.set,
+           "held_ee_rmse_mm": HELD_EE_RMSE_MM, "held_contact_share": HELD_CONTACT_SHARE,
+           "modes": {m: _summary(rows, m) for m in a.modes}, "wall_s": time.perf_counter() - t0}
+    if a.json:
+        print(json.dumps(doc))
+    else:
+        for m, s in doc["modes"].items():
+            print(f"{m}: {s['ran']} of {s['conditions']} conditions ran ({s['no_certified_selection']} "
+                  f"without a certified selection); fell {s['fell']}, held {s['held']}; falls by "
+                  f"magnitude {s['falls_by_magnitude_N']}; EE RMSE median "
+                  f"{s['ee_rmse_mm_median_not_fallen']:.2f} mm (runs that did not fall)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
