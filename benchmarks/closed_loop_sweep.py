@@ -42,42 +42,35 @@ MODES = ("sticking", "walking")
 MAGNITUDES_N = (5, 10, 20, 30, 40, 50, 60, 70)
 
 
-def _parse_set(items: list[str]) -> list[tuple[str, str, object]]:
-    out = []
-    for item in items:
-        key, sep, raw = item.partition("=")
-        section, dot, field = key.partition(".")
-        if not sep or not dot or not field:
-            raise SystemExit(f"--set: expected SECTION.KEY=VALUE, got {item!r}")
-        low = raw.strip().lower()
-        value: object = (True if low == "true" else False if low == "false" else None)
-        if value is None:
-            try:
-                value = int(raw) if raw.strip().lstrip("-").isdigit() else float(raw)
-            except ValueError:
-                raise SystemExit(f"--set {key}: expected a number or true/false, got {raw!r}")
-        out.append((section, field, value))
-    return out
-
-
-def _controller_config(overrides: list[tuple[str, str, object]]):
+def _controller_config(overrides: list[str]):
+    """configs/controller.yaml with ``SECTION.KEY=VALUE`` overrides, each VALUE read as the
+    type of the field it replaces (true/false for switches)."""
     from ctcs.control import default_controller_config
 
     cfg = default_controller_config()
-    for section, field, value in overrides:
-        sec = getattr(cfg, section, None)
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        section, dot, field = key.partition(".")
+        sec = getattr(cfg, section, None) if sep and dot else None
         if sec is None or not dataclasses.is_dataclass(sec):
-            raise SystemExit(f"--set: unknown section {section!r}")
+            raise SystemExit(f"--set: expected SECTION.KEY=VALUE with a section of "
+                             f"configs/controller.yaml, got {item!r}")
         if field not in {f.name for f in dataclasses.fields(sec)}:
             raise SystemExit(f"--set: {section} has no field {field!r}")
-        if isinstance(getattr(sec, field), float) and isinstance(value, int):
-            value = float(value)
+        kind = type(getattr(sec, field))
+        try:
+            if kind is bool:
+                value: object = {"true": True, "false": False}[raw.strip().lower()]
+            else:
+                value = kind(raw)
+        except (KeyError, ValueError):
+            raise SystemExit(f"--set {key}: expected a {kind.__name__}, got {raw!r}") from None
         cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(sec, **{field: value})})
     return cfg
 
 
-def _run(job: tuple[str, float, list]) -> dict:
-    name, duration_s, overrides = job
+def _run(job: tuple[str, float, float, list[str]]) -> dict:
+    name, magnitude_N, duration_s, overrides = job
     from ctcs.sim import ClosedLoop, SimError
     from ctcs.task import preset
 
@@ -86,10 +79,11 @@ def _run(job: tuple[str, float, list]) -> dict:
         r = ClosedLoop(preset(name), controller_config=_controller_config(overrides)).run(
             duration_s, keep_trace=False).to_dict()
     except SimError as e:   # no certified selection for this condition
-        return {"name": name, "error": str(e), "wall_s": time.perf_counter() - t0}
+        return {"name": name, "magnitude_N": magnitude_N, "error": str(e),
+                "wall_s": time.perf_counter() - t0}
     held = (not r["fell"] and r["ee_position_rmse_m"] * 1e3 < HELD_EE_RMSE_MM
             and r["support_contact_fraction"] >= HELD_CONTACT_SHARE)
-    return {"name": name, "surface": r["surface"], "fell": r["fell"], "fell_at_s": r["fell_at_s"],
+    return {"name": name, "magnitude_N": magnitude_N, "surface": r["surface"], "fell": r["fell"], "fell_at_s": r["fell_at_s"],
             "held": held, "ee_rmse_mm": r["ee_position_rmse_m"] * 1e3,
             "contact_share": r["support_contact_fraction"],
             "force_magnitude_rmse_N": r["force_magnitude_rmse_N"],
@@ -100,11 +94,11 @@ def _summary(rows: list[dict], mode: str) -> dict:
     rs = [r for r in rows if f"/{mode}/" in r["name"]]
     ran = [r for r in rs if "error" not in r]
     standing = [r["ee_rmse_mm"] for r in ran if not r["fell"]]
-    falls = Counter(int(r["name"].rsplit("/", 1)[1]) for r in ran if r["fell"])
+    falls = Counter(r["magnitude_N"] for r in ran if r["fell"])
     return {"conditions": len(rs), "no_certified_selection": len(rs) - len(ran), "ran": len(ran),
             "fell": sum(r["fell"] for r in ran), "held": sum(r["held"] for r in ran),
-            "falls_by_magnitude_N": {str(k): falls.get(k, 0) for k in sorted(
-                {int(r["name"].rsplit("/", 1)[1]) for r in ran})},
+            "falls_by_magnitude_N": {f"{k:g}": falls.get(k, 0)
+                                     for k in sorted({r["magnitude_N"] for r in ran})},
             "ee_rmse_mm_median_not_fallen": statistics.median(standing) if standing else None,
             "fallen": sorted(r["name"] for r in ran if r["fell"])}
 
@@ -123,20 +117,20 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if not a.duration > 0 or a.jobs < 1:
         ap.error("--duration must be > 0 and --jobs >= 1")
-    overrides = _parse_set(a.set)
-    _controller_config(overrides)          # fail early on a bad --set
-    names = [f"paper/{m}/{k}/{f:g}" for m in a.modes for k in a.directions for f in a.magnitudes]
+    _controller_config(a.set)              # fail early on a bad --set
+    jobs = [(f"paper/{m}/{k}/{f:g}", f, a.duration, a.set)
+            for m in a.modes for k in a.directions for f in a.magnitudes]
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     t0 = time.perf_counter()
     rows: list[dict] = []
     out = open(a.out, "w") if a.out else None
     with Pool(a.jobs) as pool:
-        for i, row in enumerate(pool.imap_unordered(_run, [(n, a.duration, overrides) for n in names])):
+        for i, row in enumerate(pool.imap_unordered(_run, jobs)):
             rows.append(row)
             if out:
                 out.write(json.dumps(row) + "\n")
                 out.flush()
-            print(f"[{i + 1}/{len(names)}] {row['name']}: "
+            print(f"[{i + 1}/{len(jobs)}] {row['name']}: "
                   + (row["error"] if "error" in row else
                      f"{'FELL' if row['fell'] else 'held' if row['held'] else 'not held'}, "
                      f"EE {row['ee_rmse_mm']:.2f} mm, contact {row['contact_share']:.0%}"),

@@ -21,7 +21,7 @@ line can name the choices without importing MuJoCo.
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -30,7 +30,7 @@ import numpy as np
 GRAVITY_MPS2 = 9.81
 
 EeLoad = Literal["hung", "applied"]
-EE_LOADS: tuple[str, ...] = ("hung", "applied")
+EE_LOADS: tuple[str, ...] = get_args(EeLoad)
 DEFAULT_EE_LOAD: EeLoad = "hung"  #: the one default of ``SimConfig`` and ``TwinProcessConfig``
 
 

@@ -760,8 +760,7 @@ def test_arm_servo_integral_reaches_the_torque_limit(rig_applied):
     J = pin.computeFrameJacobian(robot.model, robot.model.createData(),
                                  qpos_mj_to_pin(p.data.qpos), robot.ee_frame_id,
                                  pin.LOCAL_WORLD_ALIGNED)
-    v_idx = [robot.v_index(f"nero_joint{i}") for i in range(1, 8)]
-    share = np.abs((J.T @ load)[v_idx]) / p.nero.torque_limit_Nm
+    share = np.abs((J.T @ load)[robot.arm_v_indices]) / p.nero.torque_limit_Nm
     k = int(np.argmax(share))
     assert share[k] > 0.55, share                         # beyond half the limit
     p.set_ee_load(load)

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <map>
 #include <stdexcept>
+#include <vector>
 
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
@@ -44,6 +45,14 @@ constexpr double kArmDampingM2 = 1e-4;
 /// (a fall or a transient must not swing the arm at full gain; tracking errors are ~mm).
 constexpr double kEeErrorMaxM = 0.02;
 constexpr double kEeVelocityErrorMaxMps = 0.2;
+
+/// v indices of the joints from below the root joint down to frame f, in chain order (base → f).
+std::vector<int> chain_v_indices(const pinocchio::Model& model, pinocchio::FrameIndex f) {
+  const auto& chain = model.supports[model.frames[f].parentJoint];
+  std::vector<int> out;
+  for (std::size_t a = 2; a < chain.size(); ++a) out.push_back(model.idx_vs[chain[a]]);
+  return out;
+}
 
 /// e scaled down to norm ≤ max_norm (same direction).
 Vector3d saturated(const Vector3d& e, double max_norm) {
@@ -147,19 +156,16 @@ Tracker::Impl::Impl(const std::string& urdf, const TrackerSettings& settings) : 
   for (int i = 0; i < kNumFeet; ++i) {
     require(model.existFrame(s.foot_frames[i]), "Tracker: unknown foot frame '" + s.foot_frames[i] + "'");
     foot[i] = model.getFrameId(s.foot_frames[i]);
-    const auto& chain = model.supports[model.frames[foot[i]].parentJoint];
-    int c = 0;
-    for (std::size_t a = 2; a < chain.size() && c < 3; ++a) leg_cols[i][c++] = model.idx_vs[chain[a]];
-    require(c == 3, "Tracker: each foot must hang below three 1-DoF leg joints");
+    const std::vector<int> chain = chain_v_indices(model, foot[i]);
+    require(chain.size() >= 3, "Tracker: each foot must hang below three 1-DoF leg joints");
+    std::copy_n(chain.begin(), 3, leg_cols[i].begin());
   }
   require(model.existFrame(s.ee_frame), "Tracker: unknown end-effector frame '" + s.ee_frame + "'");
   ee = plate = model.getFrameId(s.ee_frame);
   {
-    const auto& chain = model.supports[model.frames[ee].parentJoint];
-    int c = 0;
-    for (std::size_t a = 2; a < chain.size(); ++a, ++c)
-      if (c < 7) arm_cols[c] = model.idx_vs[chain[a]];
-    require(c == 7, "Tracker: the end effector must hang below seven 1-DoF arm joints");
+    const std::vector<int> chain = chain_v_indices(model, ee);
+    require(chain.size() == 7, "Tracker: the end effector must hang below seven 1-DoF arm joints");
+    std::copy_n(chain.begin(), 7, arm_cols.begin());
   }
   u_max = s.torque_limit_fraction * model.upperEffortLimit.tail(kNumMotors);
   q_lo = model.lowerPositionLimit.tail(kNumMotors);

@@ -100,6 +100,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from ctcs.loads import DEFAULT_EE_LOAD, EE_LOADS, EeLoad, ee_payload_kg_for
 from ctcs.model import RobotModel, load_robot
 from ctcs.scene import Scene, load_scene
 from ctcs.task import TaskSpec
@@ -110,7 +111,6 @@ from ctcs.twin.firmware import (
     NeroFirmware,
     NeroServoParams,
 )
-from ctcs.loads import DEFAULT_EE_LOAD, EE_LOADS, EeLoad, ee_payload_kg_for
 from ctcs.twin.model import (
     KINETIC_FRICTIONS,
     PLATE_CONTACTS,
