@@ -7,6 +7,8 @@ import pytest
 
 from ctcs import _core
 from ctcs.candidates import CandidateError, CandidateRealizer, generate_candidates
+from ctcs.candidates.realization import realizer_settings
+from ctcs.config import default_config
 
 
 def test_nan_theta(realizer):
@@ -75,5 +77,15 @@ def test_core_realizer_rejects_a_bad_surface(robot):
     s.robot_point = "plate_edge"
     with pytest.raises(ValueError, match="unit vector"):
         _core.candidates.Realizer(str(robot.urdf_path), robot.nominal_stand, [s],
-                                  _core.candidates.RealizerSettings(),
+                                  realizer_settings(default_config(), robot),
                                   list(robot.description.foot_frames), "ee")
+
+
+def test_core_realizer_rejects_unset_settings(robot):
+    """The C++ struct carries no values of its own: left unset, the realizer refuses it."""
+    settings = realizer_settings(default_config(), robot)
+    settings.leg_extension_max = _core.candidates.RealizerSettings().leg_extension_max
+    assert np.isnan(settings.leg_extension_max)
+    with pytest.raises(ValueError, match="leg_extension_max"):
+        _core.candidates.Realizer(str(robot.urdf_path), robot.nominal_stand, [],
+                                  settings, list(robot.description.foot_frames), "ee")

@@ -10,6 +10,7 @@ import pinocchio as pin
 import pytest
 import yaml
 
+from ctcs import _core
 from ctcs.capability import EvalStatus, LpKind, LpSpec
 from ctcs.scene import load_scene
 from ctcs.scene.scene import SceneError, default_scene_path
@@ -116,6 +117,25 @@ def test_core_solve_one_rejects_a_non_unit_normal(evaluator, wall_candidate):
     a = _core_args(evaluator, task, [0.0, -2.0, 0.0])
     with pytest.raises(ValueError, match="unit"):
         evaluator._core.solve_one(wall_candidate.q, stance=15, kind=0, axis=0, sign=1, **a)
+
+
+def test_lp_limits_come_only_from_the_config(robot, scene):
+    """LpLimits holds no numbers of its own (its values live in configs/ctcs.yaml): default-
+    constructed it is NaN in every field, from the config it is set in every field, and an
+    evaluator built with one field unset refuses it, naming the field."""
+    from ctcs.capability.evaluator import lp_limits_from_config
+    from ctcs.config import default_config
+
+    names = [n for n, a in vars(_core.capability.LpLimits).items() if isinstance(a, property)]
+    assert len(names) == 13
+    assert all(np.isnan(getattr(_core.capability.LpLimits(), n)) for n in names)
+    lim = lp_limits_from_config(default_config(), scene)
+    assert all(np.isfinite(getattr(lim, n)) for n in names)
+    for name in names[::4]:
+        lim = lp_limits_from_config(default_config(), scene)
+        setattr(lim, name, float("nan"))
+        with pytest.raises(ValueError, match=name):
+            _core.capability.Evaluator(str(robot.urdf_path), lim)
 
 
 # ----------------------------------------------------------------------------- tasks

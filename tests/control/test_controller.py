@@ -161,6 +161,45 @@ def test_config_loads_and_validates(tmp_path, cfg):
         cfg.mpc.dt_s = 1.0  # type: ignore[misc]
 
 
+def _numeric_fields(settings) -> dict[str, float | int]:
+    """The number-valued fields of a bound settings struct (pybind properties)."""
+    names = [n for n, a in vars(type(settings)).items() if isinstance(a, property)]
+    return {n: getattr(settings, n) for n in names
+            if isinstance(getattr(settings, n), (int, float)) and not isinstance(getattr(settings, n), bool)}
+
+
+UNSET_INT = -(2 ** 31)  # kUnsetInt in cpp/include/ctcs/mpc/types.hpp
+
+
+def _is_unset(x) -> bool:
+    return (isinstance(x, float) and math.isnan(x)) or x == UNSET_INT
+
+
+@pytest.mark.parametrize("kind", ["mpc", "tracker"])
+def test_settings_values_come_only_from_the_config(robot, cfg, kind):
+    """The C++ settings structs hold no numbers of their own: a default-constructed one is
+    unset in every numeric field, the configured one is set in every field, and a controller
+    part built from a struct with one field unset refuses it, naming the field."""
+    from ctcs import _core
+
+    cls, build, make = {
+        "mpc": (_core.mpc.MpcSettings, cfg.mpc_settings, _core.mpc.Mpc),
+        "tracker": (_core.mpc.TrackerSettings, cfg.tracker_settings, _core.mpc.Tracker),
+    }[kind]
+    blank = _numeric_fields(cls())
+    assert len(blank) > 20 and all(_is_unset(x) for x in blank.values()), blank
+    configured = build(robot)
+    values = _numeric_fields(configured)
+    assert values.keys() == blank.keys()
+    assert not [n for n, x in values.items() if _is_unset(x)]
+    make(str(robot.urdf_path), configured)  # accepted
+    for name in sorted(values)[::7]:
+        s = build(robot)
+        setattr(s, name, getattr(cls(), name))
+        with pytest.raises(ValueError, match=name):
+            make(str(robot.urdf_path), s)
+
+
 def test_reference_from_task_and_bad_references(robot):
     from ctcs.scene import load_scene
     from ctcs.task import TaskSpec

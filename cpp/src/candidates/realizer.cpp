@@ -52,11 +52,11 @@ Realizer::Realizer(pinocchio::Model model, const Eigen::VectorXd& q_nominal,
                                               ", expected nq = " + std::to_string(model_.nq));
   require(q_nominal.allFinite(), "q_nominal contains NaN or inf");
   require(settings_.foot_radius_m >= 0 && std::isfinite(settings_.foot_radius_m),
-          "foot_radius_m must be finite and >= 0");
+          "RealizerSettings.foot_radius_m must be finite and >= 0 (set from configs/robot/assembly.yaml)");
   require(settings_.leg_extension_max > 0 && settings_.leg_extension_max <= 1.0,
-          "leg_extension_max must be in (0, 1]");
+          "RealizerSettings.leg_extension_max must be in (0, 1] (set from configs/ctcs.yaml, candidates)");
   require(settings_.arm_limit_margin_rad >= 0 && std::isfinite(settings_.arm_limit_margin_rad),
-          "arm_limit_margin_rad must be finite and >= 0");
+          "RealizerSettings.arm_limit_margin_rad must be finite and >= 0 (set from configs/ctcs.yaml, candidates)");
   require(settings_.check_tol_m >= 0 && std::isfinite(settings_.check_tol_m),
           "check_tol_m must be finite and >= 0");
   require(frames.feet.size() == kNumFeet, "expected 4 foot frames (FL, FR, RL, RR)");

@@ -3,6 +3,8 @@
 #include <array>
 #include <cmath>
 #include <stdexcept>
+#include <string>
+#include <utility>
 
 #include <Eigen/LU>
 #include <pinocchio/algorithm/crba.hpp>
@@ -115,6 +117,24 @@ std::vector<LpSpec> lp_set(bool walking) {
 WholeBodyLp::WholeBodyLp(const pinocchio::Model& model, const LpLimits& limits)
     : model_(model), data_(model), limits_(limits), nv_(model.nv) {
   if (nv_ != 25) throw std::invalid_argument("WholeBodyLp: expected the composite robot (nv 25)");
+  const std::pair<const char*, double> set[] = {
+      {"ground_mu", limits.ground_mu},
+      {"foot_force_min_N", limits.foot_force_min_N},
+      {"foot_force_max_N", limits.foot_force_max_N},
+      {"support_force_max_N", limits.support_force_max_N},
+      {"base_lin_accel_max_mps2", limits.base_lin_accel_max_mps2},
+      {"base_ang_accel_max_radps2", limits.base_ang_accel_max_radps2},
+      {"epsilon_per_N", limits.epsilon_per_N},
+      {"epsilon_velocity", limits.epsilon_velocity},
+      {"epsilon_accel", limits.epsilon_accel},
+      {"rhs_perturbation_N", limits.rhs_perturbation_N},
+      {"t_max_wrench_N", limits.t_max_wrench_N},
+      {"t_max_reach_m", limits.t_max_reach_m},
+      {"t_max_mobility_mps", limits.t_max_mobility_mps}};
+  for (const auto& [name, v] : set)
+    if (!std::isfinite(v) || v < 0)
+      throw std::invalid_argument(std::string("LpLimits.") + name +
+                                  " is not set or negative; its value lives in configs/ctcs.yaml (lp)");
   for (int i = 0; i < 4; ++i) {
     foot_frames_[i] = frame(model, kFootFrames[i]);
     const std::string p = kLegPrefix[i];

@@ -402,6 +402,7 @@ Mpc::Impl::Impl(const std::string& urdf, const MpcSettings& settings) : s(settin
 }
 
 void Mpc::Impl::validate_settings() const {
+  require_configured(s);
   require(s.horizon_knots >= 2 && s.horizon_knots <= 50, "MpcSettings.horizon_knots must be in [2, 50]");
   require(std::isfinite(s.dt_s) && s.dt_s > 0.0 && s.dt_s <= 0.5, "MpcSettings.dt_s must be in (0, 0.5] s");
   const double w[] = {s.w_base_position_per_m2, s.w_base_orientation_per_rad2, s.w_leg_joint_per_rad2,
@@ -565,7 +566,7 @@ const VectorXd& Mpc::Impl::static_betas(const StanceMask& st) {
   }
   const Vector3d re = pinocchio::updateFramePlacement(model, d, fid[kEe]).translation() - c;
   Vector6d b;
-  b.head<3>() = -mass * Vector3d(0, 0, -9.81) - ref.ee_wrench.head<3>();
+  b.head<3>() = -mass * model.gravity.linear() - ref.ee_wrench.head<3>();
   b.tail<3>() = -re.cross(ref.ee_wrench.head<3>()) - ref.ee_wrench.tail<3>();
   // Damped minimum-norm solution (a two-foot stance cannot hold every moment statically).
   const Eigen::Matrix<double, 6, 6> AAt = A * A.transpose();
@@ -775,7 +776,7 @@ void Mpc::Impl::eval_stage(int k, bool derivs) {
   const int bcol[kPoints] = {kB, kB + 4, kB + 8, kB + 12, kBp, kW};
 
   // Centroidal momentum: (h_{k+1} − h_k)/dt − W_k, W_k = Σ F + m g; Σ (p − c) × F + M_e.
-  Vector3d flin = Vector3d(0, 0, -9.81) * mass, fang = a.Me;
+  Vector3d flin = model.gravity.linear() * mass, fang = a.Me;
   for (int i = 0; i < kPoints; ++i) {
     flin += a.F[i];
     fang += (a.p[i] - a.com).cross(a.F[i]);

@@ -131,6 +131,7 @@ struct Tracker::Impl {
 };
 
 Tracker::Impl::Impl(const std::string& urdf, const TrackerSettings& settings) : s(settings) {
+  require_configured(s);
   require(s.mu_ground > 0, "TrackerSettings.mu_ground must be > 0");
   require(std::isfinite(s.support_normal_force_min_N) && s.support_normal_force_min_N >= 0 &&
               s.support_normal_force_min_N <= s.support_force_max_N,

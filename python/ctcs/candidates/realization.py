@@ -70,6 +70,16 @@ class Realization:
         return [REASON_NAMES[int(r)] for r in self.reason]
 
 
+def realizer_settings(config: Config, robot: RobotModel) -> _core.candidates.RealizerSettings:
+    """The C++ realizer's settings: the foot radius from the robot description, the filters from
+    ``config.candidates`` (the C++ struct holds no values of its own)."""
+    s = _core.candidates.RealizerSettings()
+    s.foot_radius_m = robot.description.foot_radius_m
+    s.leg_extension_max = config.candidates.leg_extension_max
+    s.arm_limit_margin_rad = config.candidates.arm_limit_margin_rad
+    return s
+
+
 def _surface_spec(surface: Surface, task: TaskSpec, config: Config) -> _core.candidates.SurfaceSpec:
     c = config.candidates
     s = _core.candidates.SurfaceSpec()
@@ -139,14 +149,10 @@ class CandidateRealizer:
                 if not task.tangent_to(s.normal):
                     self.skipped[s.name] = (f"v_b^d not tangent to the surface "
                                             f"(n·v = {float(s.normal @ task.base_velocity_mps):.3g} m/s)")
-        c = self.config.candidates
-        settings = _core.candidates.RealizerSettings()
-        settings.foot_radius_m = self.robot.description.foot_radius_m
-        settings.leg_extension_max = c.leg_extension_max
-        settings.arm_limit_margin_rad = c.arm_limit_margin_rad
         self._core = _core.candidates.Realizer(
             str(self.robot.urdf_path), self.robot.nominal_stand,
-            [_surface_spec(s, task, self.config) for s in self.surfaces], settings,
+            [_surface_spec(s, task, self.config) for s in self.surfaces],
+            realizer_settings(self.config, self.robot),
             list(self.robot.description.foot_frames), self.robot.model.frames[self.robot.ee_frame_id].name)
         iq = np.array([self.robot.q_index(j) for j in NERO_JOINTS])
         self._arm_nominal = self.robot.nominal_stand[iq]

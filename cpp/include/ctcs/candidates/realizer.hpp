@@ -26,6 +26,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -69,11 +70,15 @@ struct SurfaceSpec {
   double walk_duration_s = 0.0;  ///< T of the C2 check [s]
 };
 
-/// Filter parameters (from configs/ctcs.yaml `candidates`) and numerical tolerances.
+/// Filter parameters and numerical tolerances. The first three have their values in the
+/// configuration (configs/robot/assembly.yaml, configs/ctcs.yaml `candidates`; set by
+/// python/ctcs/candidates/realization.py): unset (NaN) here, and rejected by the Realizer
+/// until set. The tolerances are the realizer's own and live here.
 struct RealizerSettings {
-  double foot_radius_m = 0.022;       ///< foot sphere radius: the foothold's height [m]
-  double leg_extension_max = 0.97;    ///< |thigh joint → foot| ≤ this × (thigh + calf)
-  double arm_limit_margin_rad = 0.05; ///< realised arm joints keep this margin to the limits
+  static constexpr double kUnset = std::numeric_limits<double>::quiet_NaN();
+  double foot_radius_m = kUnset;        ///< foot sphere radius: the foothold's height [m]
+  double leg_extension_max = kUnset;    ///< |thigh joint → foot| ≤ this × (thigh + calf)
+  double arm_limit_margin_rad = kUnset; ///< realised arm joints keep this margin to the limits [rad]
   double c1_tol_m = 1e-9;             ///< |n·(p_c − p_Π)| at the assembled q [m]
   double tangent_tol = 1e-9;          ///< |n·v| ≤ tangent_tol·max(1, |v|) for walking
   /// Realizer::check of a given q: |n·(p_c − p_Π)|, each foot centre's height above the

@@ -23,6 +23,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -34,21 +35,24 @@
 
 namespace ctcs::capability {
 
-/// LP limits and secondary costs (configs/ctcs.yaml, section lp).
+/// LP limits and secondary costs. Their values live in the configuration (configs/ctcs.yaml,
+/// section lp; μ_g from the scene), set by python/ctcs/capability/evaluator.py; a
+/// default-constructed struct is unset (NaN) and WholeBodyLp rejects it, naming the field.
 struct LpLimits {
-  double ground_mu = 0.6;              ///< μ_g, foot–ground
-  double foot_force_min_N = 5.0;
-  double foot_force_max_N = 300.0;
-  double support_force_max_N = 300.0;
-  double base_lin_accel_max_mps2 = 0.5;
-  double base_ang_accel_max_radps2 = 3.0;
-  double epsilon_per_N = 1e-6;         ///< ε on contact forces [1/N]
-  double epsilon_velocity = 1e-6;      ///< ε on base/arm rates [1/(rad/s)]
-  double epsilon_accel = 1e-6;         ///< ε on base accelerations [1/(m/s²)]
-  double rhs_perturbation_N = 1e-6;    ///< base-row rhs perturbation [N, N·m] (anti-degeneracy)
-  double t_max_wrench_N = 1000.0;
-  double t_max_reach_m = 1.0;
-  double t_max_mobility_mps = 1.0;
+  static constexpr double kUnset = std::numeric_limits<double>::quiet_NaN();
+  double ground_mu = kUnset;              ///< μ_g, foot–ground
+  double foot_force_min_N = kUnset;
+  double foot_force_max_N = kUnset;
+  double support_force_max_N = kUnset;
+  double base_lin_accel_max_mps2 = kUnset;
+  double base_ang_accel_max_radps2 = kUnset;
+  double epsilon_per_N = kUnset;         ///< ε on contact forces [1/N]
+  double epsilon_velocity = kUnset;      ///< ε on base/arm rates [1/(rad/s)]
+  double epsilon_accel = kUnset;         ///< ε on base accelerations [1/(m/s²)]
+  double rhs_perturbation_N = kUnset;    ///< base-row rhs perturbation [N, N·m] (anti-degeneracy)
+  double t_max_wrench_N = kUnset;
+  double t_max_reach_m = kUnset;
+  double t_max_mobility_mps = kUnset;
 };
 
 /// The task as the LP needs it (SPEC §3).

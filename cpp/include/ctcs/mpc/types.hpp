@@ -93,52 +93,59 @@ struct Reference {
 };
 
 // ---------------------------------------------------------------------------------------------
-// MPC settings (configs/controller.yaml, section mpc; defaults live in the YAML file, the
-// values below only make a default-constructed struct valid).
+// Settings of the MPC and the tracker. Their values live once, in configs/controller.yaml
+// (and the files it names: configs/robot/assembly.yaml, configs/ctcs.yaml, the scene), loaded
+// by python/ctcs/control/config.py. A default-constructed struct holds no values: numbers are
+// kUnset (NaN) or kUnsetInt, names empty, flags false, and the Mpc / Tracker constructors
+// reject any number left unset, naming it.
+
+/// A number not set from the configuration (rejected by the constructors that validate).
+inline constexpr double kUnset = std::numeric_limits<double>::quiet_NaN();
+inline constexpr int kUnsetInt = std::numeric_limits<int>::min();
 
 struct MpcSettings {
-  std::array<std::string, kNumFeet> foot_frames{"FL_foot", "FR_foot", "RL_foot", "RR_foot"};
-  std::string ee_frame = "ee";
-  int horizon_knots = 10;                 ///< N intervals (N + 1 knots)
-  double dt_s = 0.05;                     ///< knot spacing [s]
+  std::array<std::string, kNumFeet> foot_frames{};  ///< configs/robot/assembly.yaml
+  std::string ee_frame;  ///< configs/robot/assembly.yaml
+  int horizon_knots = kUnsetInt;                 ///< N intervals (N + 1 knots)
+  double dt_s = kUnset;                     ///< knot spacing [s]
   // Costs (½ w ‖r‖², units of the residual r in the key).
-  double w_base_position_per_m2 = 2.0e3;
-  double w_base_orientation_per_rad2 = 5.0e2;
-  double w_leg_joint_per_rad2 = 5.0;
-  double w_arm_joint_per_rad2 = 5.0;
-  double terminal_weight_factor = 5.0;    ///< multiplies the configuration weights at knot N
-  double w_com_velocity_per_mps2 = 2.0e2; ///< COM velocity − v_b^d
-  double w_base_angular_velocity_per_radps2 = 5.0;
-  double w_joint_velocity_per_radps2 = 0.1;
-  double w_ee_position_per_m2 = 5.0e3;
-  double w_ee_force_per_N2 = 10.0;
-  double w_ee_moment_per_Nm2 = 100.0;
-  double w_foot_force_per_N2 = 1.0e-3;    ///< on the pyramid generator weights β [N]
-  double w_support_force_per_N2 = 1.0e-3;
+  double w_base_position_per_m2 = kUnset;
+  double w_base_orientation_per_rad2 = kUnset;
+  double w_leg_joint_per_rad2 = kUnset;
+  double w_arm_joint_per_rad2 = kUnset;
+  double terminal_weight_factor = kUnset;    ///< multiplies the configuration weights at knot N
+  double w_com_velocity_per_mps2 = kUnset; ///< COM velocity − v_b^d
+  double w_base_angular_velocity_per_radps2 = kUnset;
+  double w_joint_velocity_per_radps2 = kUnset;
+  double w_ee_position_per_m2 = kUnset;
+  double w_ee_force_per_N2 = kUnset;
+  double w_ee_moment_per_Nm2 = kUnset;
+  double w_foot_force_per_N2 = kUnset;    ///< on the pyramid generator weights β [N]
+  double w_support_force_per_N2 = kUnset;
   // Contacts.
-  double mu_ground = 0.6;                 ///< foot–ground μ (inner pyramid μ/√2)
-  double foot_force_min_N = 5.0;          ///< stance normal force lower bound (β ≥ f_min / 4)
-  double foot_force_max_N = 300.0;
-  double support_force_max_N = 300.0;
-  double support_force_min_N = 0.0;       ///< least support normal force of a plan [N] (the robot leans)
-  double support_gap_time_constant_s = 0.1;  ///< decay of the plate's distance to its plane [s]
-  double foot_ground_height_m = 0.022;    ///< foot frame height when touching the ground
-  double ee_wrench_max = 1.0e3;           ///< box on the EE wrench variables [N, N·m]
-  double torque_limit_fraction = 1.0;     ///< |u| ≤ fraction · effort limit of the URDF
+  double mu_ground = kUnset;                 ///< foot–ground μ (inner pyramid μ/√2)
+  double foot_force_min_N = kUnset;          ///< stance normal force lower bound (β ≥ f_min / 4)
+  double foot_force_max_N = kUnset;
+  double support_force_max_N = kUnset;
+  double support_force_min_N = kUnset;       ///< least support normal force of a plan [N] (the robot leans)
+  double support_gap_time_constant_s = kUnset;  ///< decay of the plate's distance to its plane [s]
+  double foot_ground_height_m = kUnset;    ///< foot frame height when touching the ground
+  double ee_wrench_max = kUnset;           ///< box on the EE wrench variables [N, N·m]
+  double torque_limit_fraction = kUnset;     ///< |u| ≤ fraction · effort limit of the URDF
   // Ipopt.
-  double ipopt_tol = 1e-4;
-  double ipopt_constr_viol_tol_N = 1e-4;  ///< on rows scaled to N, rad, m (docs)
-  double ipopt_acceptable_tol = 1e-2;
-  double ipopt_acceptable_constr_viol_tol_N = 1e-3;  ///< an "acceptable" plan violates rows by less
-  int ipopt_acceptable_iter = 1;
-  int ipopt_max_iter = 60;
-  double ipopt_mu_init_cold = 1e-1;
-  double ipopt_mu_init_warm = 1e-4;
-  double ipopt_warm_start_push = 1e-5;    ///< warm_start_{bound,slack_bound,mult_bound}_{push,frac}
-  bool warm_start_duals = true;
-  int ipopt_mumps_pivot_order = 0;        ///< MUMPS ordering (0 = AMD; Ipopt default 7 = auto)
+  double ipopt_tol = kUnset;
+  double ipopt_constr_viol_tol_N = kUnset;  ///< on rows scaled to N, rad, m (docs)
+  double ipopt_acceptable_tol = kUnset;
+  double ipopt_acceptable_constr_viol_tol_N = kUnset;  ///< an "acceptable" plan violates rows by less
+  int ipopt_acceptable_iter = kUnsetInt;
+  int ipopt_max_iter = kUnsetInt;
+  double ipopt_mu_init_cold = kUnset;
+  double ipopt_mu_init_warm = kUnset;
+  double ipopt_warm_start_push = kUnset;    ///< warm_start_{bound,slack_bound,mult_bound}_{push,frac}
+  bool warm_start_duals = false;
+  int ipopt_mumps_pivot_order = kUnsetInt;        ///< MUMPS ordering (0 = AMD; Ipopt default 7 = auto)
   bool ipopt_mumps_scaling = false;       ///< MUMPS scaling / permuting scaling on or off
-  int ipopt_print_level = 0;
+  int ipopt_print_level = kUnsetInt;
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -158,7 +165,7 @@ struct Plan {
   PlanStatus status = PlanStatus::kHold;
   int solve_index = -1;       ///< number of the solve that produced the arrays (−1: hold)
   double t0_s = 0.0;          ///< time of knot 0 [s]
-  double dt_s = 0.05;         ///< knot spacing [s]
+  double dt_s = 0.0;         ///< knot spacing [s]
   Eigen::MatrixXd q;          ///< (N+1, nq) configurations (q[0] = observation)
   Eigen::MatrixXd v;          ///< (N+1, nv) velocities (v[0] = observation)
   Eigen::MatrixXd u;          ///< (N, 19) quasi-static joint torques [N·m] over interval k
@@ -179,59 +186,64 @@ struct Plan {
 // Tracker.
 
 struct TrackerSettings {
-  std::array<std::string, kNumFeet> foot_frames{"FL_foot", "FR_foot", "RL_foot", "RR_foot"};
-  std::string ee_frame = "ee";
+  std::array<std::string, kNumFeet> foot_frames{};  ///< configs/robot/assembly.yaml
+  std::string ee_frame;  ///< configs/robot/assembly.yaml
   // Low-level PD gains sent with the command (N·m/rad, N·m·s/rad).
-  double leg_kp_Nm_per_rad = 30.0;
-  double leg_kd_Nms_per_rad = 1.0;
-  double swing_kp_Nm_per_rad = 30.0;
-  double swing_kd_Nms_per_rad = 1.0;
-  double arm_kp_Nm_per_rad = 30.0;
-  double arm_kd_Nms_per_rad = 1.0;
+  double leg_kp_Nm_per_rad = kUnset;
+  double leg_kd_Nms_per_rad = kUnset;
+  double swing_kp_Nm_per_rad = kUnset;
+  double swing_kd_Nms_per_rad = kUnset;
+  double arm_kp_Nm_per_rad = kUnset;
+  double arm_kd_Nms_per_rad = kUnset;
   // Task-space feedback inside the QP (accelerations).
-  double base_kp_per_s2 = 100.0;
-  double base_kd_per_s = 20.0;
-  double joint_kp_per_s2 = 100.0;
-  double joint_kd_per_s = 20.0;
-  double swing_kp_per_s2 = 400.0;
-  double swing_kd_per_s = 40.0;
+  double base_kp_per_s2 = kUnset;
+  double base_kd_per_s = kUnset;
+  double joint_kp_per_s2 = kUnset;
+  double joint_kd_per_s = kUnset;
+  double swing_kp_per_s2 = kUnset;
+  double swing_kd_per_s = kUnset;
   /// End effector held on its reference in world (p_e^d(t), moving at v_b^d): the arm's
   /// desired accelerations realise J_e a + J̇_e v = kp (p_e^d − p_e) + kd (v_b^d − v_e) given
   /// the base's [1/s², 1/s], and its joint targets put the EE on p_e^d(t) on the measured base;
   /// false: joint-space feedback to the plan only.
   bool ee_world_feedback = false;
-  double ee_kp_per_s2 = 400.0;
-  double ee_kd_per_s = 40.0;
-  double contact_kd_per_s = 20.0;         ///< stance feet: J a + J̇ v = −kd J v
-  double support_gap_kp_per_s2 = 100.0;   ///< plate normal row: n·a_c = −kd n·v_c − kp d (d: distance to the plane)
+  double ee_kp_per_s2 = kUnset;
+  double ee_kd_per_s = kUnset;
+  double contact_kd_per_s = kUnset;         ///< stance feet: J a + J̇ v = −kd J v
+  double support_gap_kp_per_s2 = kUnset;   ///< plate normal row: n·a_c = −kd n·v_c − kp d (d: distance to the plane)
   /// Plate normal direction force-controlled (n·λ = max(n·λ_plan, support_normal_force_min_N),
   /// normal acceleration free) instead of kinematic (n·a_c prescribed, λ_n free).
-  bool support_normal_force_control = true;
-  double support_normal_force_min_N = 5.0;  ///< force-controlled: least normal force pressed [N]
+  bool support_normal_force_control = false;
+  double support_normal_force_min_N = kUnset;  ///< force-controlled: least normal force pressed [N]
   /// Plan interpolation of the interval quantities (acceleration, forces, EE wrench): linear
   /// between interval midpoints (true) or zero-order hold over each interval (false).
-  bool smooth_feedforward = true;
+  bool smooth_feedforward = false;
   // QP weights (½ w ‖r‖²).
-  double w_base_acceleration = 10.0;
-  double w_joint_acceleration = 1.0;       ///< leg joints
-  double w_arm_acceleration = 1.0;         ///< arm joints
-  double w_swing_acceleration = 100.0;
-  double w_force_per_N2 = 1.0e-2;          ///< contact forces − plan
-  double w_torque_per_Nm2 = 1.0e-4;
+  double w_base_acceleration = kUnset;
+  double w_joint_acceleration = kUnset;       ///< leg joints
+  double w_arm_acceleration = kUnset;         ///< arm joints
+  double w_swing_acceleration = kUnset;
+  double w_force_per_N2 = kUnset;          ///< contact forces − plan
+  double w_torque_per_Nm2 = kUnset;
   // Limits.
-  double mu_ground = 0.6;
-  double foot_force_min_N = 1.0;
-  double foot_force_max_N = 300.0;
-  double support_force_max_N = 300.0;
-  double torque_limit_fraction = 1.0;
-  double foot_ground_height_m = 0.022;
+  double mu_ground = kUnset;
+  double foot_force_min_N = kUnset;
+  double foot_force_max_N = kUnset;
+  double support_force_max_N = kUnset;
+  double torque_limit_fraction = kUnset;
+  double foot_ground_height_m = kUnset;
   // Gait (swing-foot trajectories).
-  double swing_height_m = 0.06;           ///< apex of the swing above lift-off
-  double step_length_max_m = 0.12;        ///< clamp of the horizontal step (lift-off → touchdown)
+  double swing_height_m = kUnset;           ///< apex of the swing above lift-off
+  double step_length_max_m = kUnset;        ///< clamp of the horizontal step (lift-off → touchdown)
   // proxsuite.
-  double qp_eps_abs = 1e-6;
-  int qp_max_iter = 200;
+  double qp_eps_abs = kUnset;
+  int qp_max_iter = kUnsetInt;
 };
+
+/// Throw std::invalid_argument naming the first field of a settings struct that was left
+/// unset (kUnset, kUnsetInt, an empty frame name). The Mpc and Tracker constructors call it.
+void require_configured(const MpcSettings& s);
+void require_configured(const TrackerSettings& s);
 
 enum class TrackerStatus { kNoPlan, kOptimal, kInfeasibleClipped };
 const char* to_string(TrackerStatus s);
