@@ -1,7 +1,7 @@
 """Closed-loop outcome of the selections over the task grid (a benchmark, not a test).
 
     python benchmarks/closed_loop_sweep.py [--json] [--modes M ...] [--directions K ...]
-        [--magnitudes N ...] [--duration S] [--jobs J] [--set SECTION.KEY=VALUE ...] [--out FILE]
+        [--magnitudes N ...] [--duration S] [--jobs J] [--set SECTION[.SUB].KEY=VALUE ...] [--out FILE]
 
 For every condition ``paper/<mode>/<direction>/<magnitude>`` this runs what ``ctcs sim`` runs
 (the ``SimConfig`` defaults: CTCS selection with 200 candidates per surface, seed 0, the
@@ -43,29 +43,40 @@ MAGNITUDES_N = (5, 10, 20, 30, 40, 50, 60, 70)
 
 
 def _controller_config(overrides: list[str]):
-    """configs/controller.yaml with ``SECTION.KEY=VALUE`` overrides, each VALUE read as the
-    type of the field it replaces (true/false for switches)."""
+    """configs/controller.yaml with ``SECTION[.SUB].KEY=VALUE`` overrides (e.g.
+    ``mpc.ipopt.max_iter=200``), each VALUE read as the type of the field it replaces
+    (true/false for switches)."""
     from ctcs.control import default_controller_config
 
-    cfg = default_controller_config()
-    for item in overrides:
-        key, sep, raw = item.partition("=")
-        section, dot, field = key.partition(".")
-        sec = getattr(cfg, section, None) if sep and dot else None
-        if sec is None or not dataclasses.is_dataclass(sec):
-            raise SystemExit(f"--set: expected SECTION.KEY=VALUE with a section of "
-                             f"configs/controller.yaml, got {item!r}")
-        if field not in {f.name for f in dataclasses.fields(sec)}:
-            raise SystemExit(f"--set: {section} has no field {field!r}")
-        kind = type(getattr(sec, field))
+    def replaced(node, path: list[str], raw: str, item: str):
+        name, rest = path[0], path[1:]
+        if name not in {f.name for f in dataclasses.fields(node)}:
+            raise SystemExit(f"--set {item}: no field {name!r} in {type(node).__name__}")
+        old = getattr(node, name)
+        if rest:
+            if not dataclasses.is_dataclass(old):
+                raise SystemExit(f"--set {item}: {name!r} is a value, not a section")
+            return dataclasses.replace(node, **{name: replaced(old, rest, raw, item)})
+        if dataclasses.is_dataclass(old):
+            raise SystemExit(f"--set {item}: {name!r} is a section; name one of its fields")
+        kind = type(old)
         try:
             if kind is bool:
                 value: object = {"true": True, "false": False}[raw.strip().lower()]
             else:
                 value = kind(raw)
         except (KeyError, ValueError):
-            raise SystemExit(f"--set {key}: expected a {kind.__name__}, got {raw!r}") from None
-        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(sec, **{field: value})})
+            raise SystemExit(f"--set {item}: expected a {kind.__name__}, got {raw!r}") from None
+        return dataclasses.replace(node, **{name: value})
+
+    cfg = default_controller_config()
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        path = key.split(".")
+        if not sep or len(path) < 2 or not all(path):
+            raise SystemExit(f"--set: expected SECTION.KEY=VALUE with a section of "
+                             f"configs/controller.yaml, got {item!r}")
+        cfg = replaced(cfg, path, raw, item)
     return cfg
 
 

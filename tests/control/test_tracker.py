@@ -270,6 +270,39 @@ def test_swing_trajectory_lifts_and_lands(robot, q_balanced, make_mpc, make_trac
         trk.swing_foot_target(0, 0.0)  # FL is in stance
 
 
+def test_swing_begun_part_way_into_its_phase_starts_where_the_foot_is(robot, q_balanced, make_mpc,
+                                                                      make_tracker, cfg):
+    """A reference set while the schedule is part-way into a swing (a new task while trotting,
+    or a trot started mid-phase): the swing starts at the foot, now, at rest, and still lands
+    at the scheduled touchdown with zero velocity, instead of jumping to where a swing begun
+    on schedule would be."""
+    from ctcs import _core
+
+    half = 0.5 * cfg.gait.trot_period_s
+    late = 0.4 * half  # [s] into the FR+RL swing when the reference arrives
+    ref = make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0, 0])
+    g = ref.gait
+    ref.gait = _core.mpc.GaitSchedule(g.kind, g.period_s, -late)
+    v0 = np.zeros(robot.nv)
+    v0[0] = 0.1
+    plan = _plan(make_mpc, ref, q_balanced, v0)
+    trk = make_tracker()
+    trk.set_reference(ref)
+    trk.set_plan(plan)
+    trk.update(0.0, q_balanced, v0)
+    fr = 1
+    p0 = robot.frame_position(q_balanced, "FR_foot")
+    p, vel, _ = trk.swing_foot_target(fr, 0.0)
+    np.testing.assert_allclose(p, p0, atol=1e-12)
+    np.testing.assert_allclose(vel, 0.0, atol=1e-12)
+    remaining = half - late
+    apex, _, _ = trk.swing_foot_target(fr, 0.5 * remaining)
+    assert apex[2] == pytest.approx(0.5 * (p0[2] + robot.description.foot_radius_m) + cfg.gait.swing_height_m, abs=1e-9)
+    end, vend, _ = trk.swing_foot_target(fr, remaining - 1e-9)
+    assert end[2] == pytest.approx(robot.description.foot_radius_m, abs=1e-6)
+    np.testing.assert_allclose(vend, 0.0, atol=1e-5)
+
+
 def test_contact_schedule(cfg):
     from ctcs import _core
 

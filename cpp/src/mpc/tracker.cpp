@@ -117,7 +117,8 @@ struct Tracker::Impl {
   std::array<bool, kNumFeet> prev_stance{true, true, true, true};
   bool first_tick = true;
   std::array<Vector3d, kNumFeet> liftoff_p;
-  std::array<double, kNumFeet> liftoff_t{};
+  std::array<double, kNumFeet> liftoff_t{};    // [s]
+  std::array<double, kNumFeet> touchdown_t{};  // scheduled end of the current swing [s]
   std::array<bool, kNumFeet> has_liftoff{false, false, false, false};
 
   std::map<int, std::unique_ptr<QP>> qps;
@@ -189,15 +190,18 @@ void Tracker::Impl::set_support_frame() {
 }
 
 std::tuple<Vector3d, Vector3d, Vector3d> Tracker::Impl::swing(int i, double t) const {
-  const double Tsw = 0.5 * ref.gait.period_s;
+  // The swing runs from its lift-off to the scheduled touchdown: half a period, or less when
+  // the foot lifted after its half period began (a trot that starts part-way into a phase).
+  const double half = 0.5 * ref.gait.period_s;
   const double t0 = liftoff_t[i];
+  const double Tsw = std::max(touchdown_t[i] - t0, 1e-3);
   const double sr = (t - t0) / Tsw;
   const double sv = std::min(std::max(sr, 0.0), 1.0);
   const Vector3d& vd = ref.base_velocity_mps;
   const Vector3d& p0 = liftoff_p[i];
   // Touchdown: the foot's place under the moving reference at touchdown, plus half of the
   // next stance's travel (Raibert), on the ground; horizontal step clamped.
-  Vector3d p1 = p_nom[i] + vd * (t0 + Tsw - ref.t_ref_s) + vd * (0.5 * Tsw);
+  Vector3d p1 = p_nom[i] + vd * (touchdown_t[i] - ref.t_ref_s) + vd * (0.5 * half);
   p1.z() = s.foot_ground_height_m;
   Eigen::Vector2d step = (p1 - p0).head<2>();
   if (step.norm() > s.step_length_max_m) step *= s.step_length_max_m / step.norm();
@@ -368,7 +372,10 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
   for (int i = 0; i < kNumFeet; ++i) {
     if (!stance[i] && (p.prev_stance[i] || p.first_tick)) {
       p.liftoff_p[i] = pf[i];
-      p.liftoff_t[i] = p.ref.gait.half_start(t_s);
+      const double scheduled = p.ref.gait.half_start(t_s);
+      p.touchdown_t[i] = scheduled + 0.5 * p.ref.gait.period_s;
+      // At the first tick a foot may be scheduled in swing since before now: it lifts now.
+      p.liftoff_t[i] = p.first_tick ? std::max(scheduled, t_s) : scheduled;
       p.has_liftoff[i] = true;
     }
     p.prev_stance[i] = stance[i];
