@@ -171,6 +171,8 @@ void bind_mpc(py::module_& m) {
       .def_property_readonly("solves", &Mpc::solves)
       .def_property_readonly("deadline_misses", &Mpc::deadline_misses)
       .def_property_readonly("failures", &Mpc::failures)
+      .def_property_readonly("last_solver_status", &Mpc::last_solver_status,
+                             "Ipopt's return of the latest solve (e.g. maxiter_exceeded, local_infeasibility)")
       .def_property_readonly("nlp_size", &Mpc::nlp_size, "(variables, constraint rows)")
       .def("reset_warm_start", &Mpc::reset_warm_start)
       .def("derivative_check", &Mpc::derivative_check, py::arg("h") = 1e-6, py::arg("seed") = 0u,

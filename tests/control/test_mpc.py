@@ -130,6 +130,25 @@ def test_warm_start_reduces_iterations(robot, make_mpc):
     np.testing.assert_allclose(w.q, c.q, atol=5e-3)
 
 
+def test_a_failed_solve_keeps_the_plan_and_names_ipopts_return(robot, make_mpc):
+    """An iteration limit is a failure, counted, with the previous plan kept and Ipopt's own
+    return (maxiter_exceeded) reported, so a log can tell it from an infeasible problem."""
+    q0 = robot.nominal_stand
+    mpc = make_mpc()
+    assert mpc.last_solver_status == "none"
+    mpc.set_reference(make_reference(q0, ee_wrench=[0, 0, -30, 0, 0, 0]))
+    mpc.set_observation(0.0, q0, np.zeros(robot.nv))
+    good = mpc.solve()
+    assert good.fresh and mpc.last_solver_status in ("success", "stop_at_acceptable_point")
+    short = make_mpc(ipopt_max_iter=1)
+    short.set_reference(make_reference(q0, ee_wrench=[0, 0, -30, 0, 0, 0]))
+    short.set_observation(0.0, q0, np.zeros(robot.nv))
+    failed = short.solve()
+    assert failed.status == "failed" and short.failures == 1
+    assert short.last_solver_status == "maxiter_exceeded"
+    assert failed.t0_s == 0.0 and failed.solve_index == -1  # the hold plan is kept
+
+
 def test_deadline_miss_keeps_previous_plan_and_is_counted(robot, make_mpc):
     q0 = robot.nominal_stand
     mpc = make_mpc()

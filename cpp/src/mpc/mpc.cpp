@@ -108,6 +108,28 @@ struct Knot {
   Vector3d Me;                      // EE moment [N·m]
 };
 
+const char* solver_return_name(Ipopt::SolverReturn r) {
+  switch (r) {
+    case Ipopt::SUCCESS: return "success";
+    case Ipopt::MAXITER_EXCEEDED: return "maxiter_exceeded";
+    case Ipopt::CPUTIME_EXCEEDED: return "cputime_exceeded";
+    case Ipopt::STOP_AT_TINY_STEP: return "stop_at_tiny_step";
+    case Ipopt::STOP_AT_ACCEPTABLE_POINT: return "stop_at_acceptable_point";
+    case Ipopt::LOCAL_INFEASIBILITY: return "local_infeasibility";
+    case Ipopt::USER_REQUESTED_STOP: return "user_requested_stop";
+    case Ipopt::FEASIBLE_POINT_FOUND: return "feasible_point_found";
+    case Ipopt::DIVERGING_ITERATES: return "diverging_iterates";
+    case Ipopt::RESTORATION_FAILURE: return "restoration_failure";
+    case Ipopt::ERROR_IN_STEP_COMPUTATION: return "error_in_step_computation";
+    case Ipopt::INVALID_NUMBER_DETECTED: return "invalid_number_detected";
+    case Ipopt::TOO_FEW_DEGREES_OF_FREEDOM: return "too_few_degrees_of_freedom";
+    case Ipopt::INVALID_OPTION: return "invalid_option";
+    case Ipopt::OUT_OF_MEMORY: return "out_of_memory";
+    case Ipopt::INTERNAL_ERROR: return "internal_error";
+    default: return "unassigned";
+  }
+}
+
 }  // namespace
 
 // ================================================================================================
@@ -164,6 +186,7 @@ struct Mpc::Impl {
   double t_prev = 0.0;
   bool prev_ok = false;
   int n_solves = 0, n_missed = 0, n_failed = 0;
+  std::string last_solver_status = "none";
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
 
   Impl(const std::string& urdf, const MpcSettings& settings);
@@ -1104,6 +1127,7 @@ Plan Mpc::solve(double deadline_s) {
   const int iters = Ipopt::IsValid(stats) ? stats->IterationCount() : -1;
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
 
+  p.last_solver_status = solver_return_name(raw->status);
   PlanStatus status;
   if (raw->stopped_at_deadline || (has_deadline && elapsed > deadline_s)) status = PlanStatus::kDeadlineMissed;
   else if (raw->status == Ipopt::SUCCESS) status = PlanStatus::kSolved;
@@ -1145,6 +1169,7 @@ double Mpc::total_mass_kg() const { return impl_->mass; }
 int Mpc::solves() const { return impl_->n_solves; }
 int Mpc::deadline_misses() const { return impl_->n_missed; }
 int Mpc::failures() const { return impl_->n_failed; }
+std::string Mpc::last_solver_status() const { return impl_->last_solver_status; }
 void Mpc::reset_warm_start() { impl_->prev_ok = false; }
 std::pair<int, int> Mpc::nlp_size() const { return {impl_->n, impl_->m}; }
 

@@ -250,8 +250,9 @@ class Controller:
             raise ControllerError(f"{name}: contains NaN or inf")
         return a
 
-    def _record(self, plan: Any, accepted: Any, cpu_s: float) -> None:
-        """Bookkeeping after a solve (caller holds the lock in real-time mode)."""
+    def _record(self, t_s: float, plan: Any, accepted: Any, cpu_s: float, solver_status: str) -> None:
+        """Bookkeeping after the solve observed at t_s [s] (caller holds the lock in real-time
+        mode)."""
         self._counts = (self.mpc.solves, self.mpc.deadline_misses, self.mpc.failures)
         self._accepted = accepted
         self._times.append(plan.solve_time_s)
@@ -259,8 +260,9 @@ class Controller:
         self._iters.append(plan.iterations)
         self._last_status = plan.status
         if not plan.fresh:
-            log.warning("MPC solve at t=%.3f s: %s (%.1f ms, %d iterations); keeping the previous plan",
-                        plan.t0_s, plan.status, 1e3 * plan.solve_time_s, plan.iterations)
+            log.warning("MPC solve at t=%.3f s: %s (Ipopt: %s; %.1f ms, %d iterations); keeping the "
+                        "previous plan of t=%.3f s", t_s, plan.status, solver_status,
+                        1e3 * plan.solve_time_s, plan.iterations, plan.t0_s)
 
     def _solve_now(self, t_s: float, q: np.ndarray, v: np.ndarray, deadline_s: float) -> None:
         """One solve on the calling thread; its accepted plan goes to the tracker."""
@@ -272,7 +274,7 @@ class Controller:
             plan = self.mpc.solve(deadline_s)
             cpu = time.thread_time() - c0
             accepted = self.mpc.plan
-            self._record(plan, accepted, cpu)
+            self._record(t_s, plan, accepted, cpu, self.mpc.last_solver_status)
             self._first_solved = True
         self.tracker.set_plan(accepted)
 
@@ -307,6 +309,7 @@ class Controller:
                 plan = self.mpc.solve(deadline_s)
                 cpu = time.thread_time() - c0
                 accepted = self.mpc.plan
+                solver_status = self.mpc.last_solver_status
                 counts = (self.mpc.solves, self.mpc.deadline_misses, self.mpc.failures)
             except BaseException as e:  # surfaced by the next step()
                 with self._wake:
@@ -315,7 +318,7 @@ class Controller:
                     self._wake.notify_all()
                 return
             with self._wake:
-                self._record(plan, accepted, cpu)
+                self._record(t_s, plan, accepted, cpu, solver_status)
                 self._counts = counts
                 self._pending = accepted
                 self._busy = False

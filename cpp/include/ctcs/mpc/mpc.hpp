@@ -44,6 +44,9 @@ class Mpc {
   int solves() const;           ///< solve() calls
   int deadline_misses() const;  ///< solves stopped at (or finished after) their deadline
   int failures() const;         ///< solves that failed otherwise
+  /// Ipopt's return of the latest solve, e.g. "success", "maxiter_exceeded",
+  /// "local_infeasibility" ("none" before the first solve).
+  std::string last_solver_status() const;
   /// Forget the previous solution: the next solve starts cold.
   void reset_warm_start();
 
