@@ -7,7 +7,8 @@ For every condition ``paper/<mode>/<direction>/<magnitude>`` this runs what ``ct
 (the ``SimConfig`` defaults: CTCS selection with 200 candidates per surface, seed 0, the
 downward load hung as a mass) for ``--duration`` simulated seconds (default 4) and records
 the surface, whether and when the robot fell, the EE position RMSE [mm], the share of ticks
-with the plate on its support, the wrist's force-magnitude RMSE [N] and the MPC failures.
+with the plate on its support, the wrist's force-magnitude RMSE [N], the MPC failures and (walking) whether the selection's
+trot phases balance over a cycle (``ctcs.capability.trot``).
 
 A condition is *held* when the robot did not fall, the EE RMSE is below ``HELD_EE_RMSE_MM``
 and the plate touched its support in at least ``HELD_CONTACT_SHARE`` of the ticks. Printed
@@ -98,7 +99,8 @@ def _run(job: tuple[str, float, float, list[str]]) -> dict:
             "held": held, "ee_rmse_mm": r["ee_position_rmse_m"] * 1e3,
             "contact_share": r["support_contact_fraction"],
             "force_magnitude_rmse_N": r["force_magnitude_rmse_N"],
-            "mpc_failures": r["mpc_failures"], "wall_s": time.perf_counter() - t0}
+            "mpc_failures": r["mpc_failures"], "trot_balanced": r["trot_balanced"],
+            "wall_s": time.perf_counter() - t0}
 
 
 def _summary(rows: list[dict], mode: str) -> dict:
@@ -111,7 +113,16 @@ def _summary(rows: list[dict], mode: str) -> dict:
             "falls_by_magnitude_N": {f"{k:g}": falls.get(k, 0)
                                      for k in sorted({r["magnitude_N"] for r in ran})},
             "ee_rmse_mm_median_not_fallen": statistics.median(standing) if standing else None,
-            "fallen": sorted(r["name"] for r in ran if r["fell"])}
+            "fallen": sorted(r["name"] for r in ran if r["fell"]),
+            # walking: the falls among the selections whose trot phases balance over a cycle
+            # (ctcs.capability.trot) and among those whose phases do not
+            "fell_of_trot_balanced": _ratio(ran, True), "fell_of_trot_unbalanced": _ratio(ran, False)}
+
+
+def _ratio(ran: list[dict], balanced: bool) -> list[int] | None:
+    """[falls, runs] among the runs with trot_balanced == balanced (None in sticking)."""
+    rs = [r for r in ran if r.get("trot_balanced") is balanced]
+    return [sum(r["fell"] for r in rs), len(rs)] if any(r.get("trot_balanced") is not None for r in ran) else None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -158,7 +169,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{m}: {s['ran']} of {s['conditions']} conditions ran ({s['no_certified_selection']} "
                   f"without a certified selection); fell {s['fell']}, held {s['held']}; falls by "
                   f"magnitude {s['falls_by_magnitude_N']}; EE RMSE median "
-                  f"{s['ee_rmse_mm_median_not_fallen']:.2f} mm (runs that did not fall)")
+                  f"{s['ee_rmse_mm_median_not_fallen']:.2f} mm (runs that did not fall)"
+                  + ("" if s["fell_of_trot_balanced"] is None else
+                     f"; fell {s['fell_of_trot_balanced'][0]} of {s['fell_of_trot_balanced'][1]} whose trot "
+                     f"phases balance, {s['fell_of_trot_unbalanced'][0]} of "
+                     f"{s['fell_of_trot_unbalanced'][1]} whose phases do not"))
     return 0
 
 

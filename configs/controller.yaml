@@ -53,6 +53,7 @@ mpc:
     mu_init_warm: 1.0e-4
     warm_start_push: 1.0e-5               # warm_start_{bound,slack_bound,mult_bound}_{push,frac}
     warm_start_duals: true
+    cold_retry: true                      # a warm-started solve that fails is run once more cold, if its deadline leaves time (docs/controller.md)
     mumps_pivot_order: 0                  # 0 = AMD (cheapest analysis; Ipopt's default 7 = auto)
     mumps_scaling: false                  # MUMPS scaling and permuting scaling off (docs/performance.md)
     print_level: 0

@@ -119,6 +119,7 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("ipopt_mu_init_warm", &MpcSettings::ipopt_mu_init_warm)
       .def_readwrite("ipopt_warm_start_push", &MpcSettings::ipopt_warm_start_push)
       .def_readwrite("warm_start_duals", &MpcSettings::warm_start_duals)
+      .def_readwrite("ipopt_cold_retry", &MpcSettings::ipopt_cold_retry)
       .def_readwrite("ipopt_mumps_pivot_order", &MpcSettings::ipopt_mumps_pivot_order)
       .def_readwrite("ipopt_mumps_scaling", &MpcSettings::ipopt_mumps_scaling)
       .def_readwrite("ipopt_print_level", &MpcSettings::ipopt_print_level);
@@ -171,6 +172,8 @@ void bind_mpc(py::module_& m) {
       .def_property_readonly("solves", &Mpc::solves)
       .def_property_readonly("deadline_misses", &Mpc::deadline_misses)
       .def_property_readonly("failures", &Mpc::failures)
+      .def_property_readonly("cold_retries", &Mpc::cold_retries,
+                             "solves whose warm start failed and that were run again cold")
       .def_property_readonly("last_solver_status", &Mpc::last_solver_status,
                              "Ipopt's return of the latest solve (e.g. maxiter_exceeded, local_infeasibility)")
       .def_property_readonly("nlp_size", &Mpc::nlp_size, "(variables, constraint rows)")

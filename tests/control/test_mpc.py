@@ -149,6 +149,43 @@ def test_a_failed_solve_keeps_the_plan_and_names_ipopts_return(robot, make_mpc):
     assert failed.t0_s == 0.0 and failed.solve_index == -1  # the hold plan is kept
 
 
+@pytest.mark.parametrize("cold_retry", [True, False])
+def test_a_failed_warm_start_is_retried_cold(robot, make_mpc, cold_retry):
+    """A warm start far from the new optimum (the reference moved 0.2 m and loaded with 40 N)
+    needs more iterations than a cold start here: with the limit between the two, the warm
+    attempt fails and the cold retry returns a plan, counted; without the retry the solve
+    fails."""
+    q0 = robot.nominal_stand
+    q1 = q0.copy()
+    q1[0] += 0.2
+
+    def second_solve(mpc):
+        mpc.set_reference(make_reference(q0))
+        mpc.set_observation(0.0, q0, np.zeros(robot.nv))
+        assert mpc.solve().fresh
+        mpc.set_reference(make_reference(q1, ee_wrench=[0, 0, -40, 0, 0, 0]))
+        mpc.set_observation(0.1, q0, np.zeros(robot.nv))
+        return mpc.solve()
+
+    # The iterations each start needs, without a limit in the way.
+    warm = second_solve(make_mpc(ipopt_max_iter=300))
+    cold_mpc = make_mpc(ipopt_max_iter=300)
+    cold_mpc.set_reference(make_reference(q1, ee_wrench=[0, 0, -40, 0, 0, 0]))
+    cold_mpc.set_observation(0.1, q0, np.zeros(robot.nv))
+    cold = cold_mpc.solve()
+    assert warm.fresh and cold.fresh and cold.iterations < warm.iterations
+    limit = (cold.iterations + warm.iterations) // 2
+    mpc = make_mpc(ipopt_max_iter=limit, ipopt_cold_retry=cold_retry)
+    plan = second_solve(mpc)
+    if cold_retry:
+        assert plan.fresh and mpc.cold_retries == 1 and mpc.failures == 0
+        assert plan.iterations == limit + cold.iterations  # both attempts are counted
+        np.testing.assert_allclose(plan.q, cold.q, atol=1e-9)  # the cold attempt's plan
+    else:
+        assert plan.status == "failed" and mpc.cold_retries == 0 and mpc.failures == 1
+        assert mpc.last_solver_status == "maxiter_exceeded" and plan.iterations == limit
+
+
 def test_deadline_miss_keeps_previous_plan_and_is_counted(robot, make_mpc):
     q0 = robot.nominal_stand
     mpc = make_mpc()

@@ -187,6 +187,7 @@ struct Mpc::Impl {
   bool prev_ok = false;
   int n_solves = 0, n_missed = 0, n_failed = 0;
   std::string last_solver_status = "none";
+  int n_cold_retries = 0;
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
 
   Impl(const std::string& urdf, const MpcSettings& settings);
@@ -1098,33 +1099,53 @@ Plan Mpc::solve(double deadline_s) {
   p.prepare();
   if (p.prev_ok) p.warm_start();
   else p.cold_start();
-  auto opt = p.app->Options();
-  if (p.warm) {
-    const double push = p.s.ipopt_warm_start_push;
-    opt->SetStringValue("warm_start_init_point", "yes");
-    opt->SetNumericValue("mu_init", p.s.ipopt_mu_init_warm);
-    opt->SetNumericValue("warm_start_bound_push", push);
-    opt->SetNumericValue("warm_start_bound_frac", push);
-    opt->SetNumericValue("warm_start_slack_bound_push", push);
-    opt->SetNumericValue("warm_start_slack_bound_frac", push);
-    opt->SetNumericValue("warm_start_mult_bound_push", push);
-    if (!p.s.warm_start_duals) { p.lam0.setZero(); p.zl0.setZero(); p.zu0.setZero(); }
-  } else {
-    opt->SetStringValue("warm_start_init_point", "no");
-    opt->SetNumericValue("mu_init", p.s.ipopt_mu_init_cold);
-  }
-  p.vals_ok = p.derivs_ok = false;
-  auto* raw = new MpcTnlp(p);
-  raw->arm(deadline, has_deadline);
-  Ipopt::SmartPtr<Ipopt::TNLP> tnlp = raw;
-  {
+
+  // One Ipopt run from the prepared start point (warm: the previous solution shifted).
+  auto attempt = [&]() -> Ipopt::SmartPtr<Ipopt::TNLP> {
+    auto opt = p.app->Options();
+    if (p.warm) {
+      const double push = p.s.ipopt_warm_start_push;
+      opt->SetStringValue("warm_start_init_point", "yes");
+      opt->SetNumericValue("mu_init", p.s.ipopt_mu_init_warm);
+      opt->SetNumericValue("warm_start_bound_push", push);
+      opt->SetNumericValue("warm_start_bound_frac", push);
+      opt->SetNumericValue("warm_start_slack_bound_push", push);
+      opt->SetNumericValue("warm_start_slack_bound_frac", push);
+      opt->SetNumericValue("warm_start_mult_bound_push", push);
+      if (!p.s.warm_start_duals) { p.lam0.setZero(); p.zl0.setZero(); p.zu0.setZero(); }
+    } else {
+      opt->SetStringValue("warm_start_init_point", "no");
+      opt->SetNumericValue("mu_init", p.s.ipopt_mu_init_cold);
+    }
+    p.vals_ok = p.derivs_ok = false;
+    auto* raw = new MpcTnlp(p);
+    raw->arm(deadline, has_deadline);
+    Ipopt::SmartPtr<Ipopt::TNLP> tnlp = raw;
     // Another solve in this process (e.g. a new controller being primed while the previous
     // one's worker solves) waits here; the wait counts against this solve's deadline.
     std::lock_guard<std::mutex> lock(nlp::ipopt_mutex());
     p.app->OptimizeTNLP(tnlp);
+    return tnlp;
+  };
+  auto iterations = [&]() {
+    Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = p.app->Statistics();
+    return Ipopt::IsValid(stats) ? stats->IterationCount() : 0;
+  };
+  auto failed = [](const MpcTnlp* r) {
+    return !r->stopped_at_deadline && r->status != Ipopt::SUCCESS && r->status != Ipopt::STOP_AT_ACCEPTABLE_POINT;
+  };
+  Ipopt::SmartPtr<Ipopt::TNLP> tnlp = attempt();
+  auto* raw = static_cast<MpcTnlp*>(Ipopt::GetRawPtr(tnlp));
+  int iters = iterations();
+  // A warm start far from the new optimum can stall Ipopt at its small μ (measured in the twin:
+  // a 60-iteration failure whose cold solve converges in 32). Retry cold once, if time is left.
+  if (p.warm && failed(raw) && p.s.ipopt_cold_retry && Clock::now() < deadline) {
+    ++p.n_cold_retries;
+    p.cold_start();
+    tnlp = attempt();
+    raw = static_cast<MpcTnlp*>(Ipopt::GetRawPtr(tnlp));
+    iters += iterations();
   }
-  Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = p.app->Statistics();
-  const int iters = Ipopt::IsValid(stats) ? stats->IterationCount() : -1;
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
 
   p.last_solver_status = solver_return_name(raw->status);
@@ -1170,6 +1191,7 @@ int Mpc::solves() const { return impl_->n_solves; }
 int Mpc::deadline_misses() const { return impl_->n_missed; }
 int Mpc::failures() const { return impl_->n_failed; }
 std::string Mpc::last_solver_status() const { return impl_->last_solver_status; }
+int Mpc::cold_retries() const { return impl_->n_cold_retries; }
 void Mpc::reset_warm_start() { impl_->prev_ok = false; }
 std::pair<int, int> Mpc::nlp_size() const { return {impl_->n, impl_->m}; }
 

@@ -120,6 +120,7 @@ class IpoptConfig:
     mu_init_warm: float
     warm_start_push: float
     warm_start_duals: bool
+    cold_retry: bool
     mumps_pivot_order: int
     mumps_scaling: bool
     print_level: int
@@ -233,6 +234,7 @@ class ControllerConfig:
         s.ipopt_mu_init_warm = ip.mu_init_warm
         s.ipopt_warm_start_push = ip.warm_start_push
         s.warm_start_duals = ip.warm_start_duals
+        s.ipopt_cold_retry = ip.cold_retry
         s.ipopt_mumps_pivot_order = ip.mumps_pivot_order
         s.ipopt_mumps_scaling = ip.mumps_scaling
         s.ipopt_print_level = ip.print_level

@@ -61,6 +61,7 @@ class ControllerStats:
     solves: int                  #: solves finished (as counted by the MPC)
     deadline_misses: int
     failures: int
+    cold_retries: int            #: solves whose warm start failed and that were run again cold
     replans_skipped: int         #: real-time only: replan times that found the worker busy
     replans_dropped: int         #: replans dropped on request (``step(..., replan=False)``)
     #: wall-clock time of each solve [s], the latest ones (at most ``SOLVE_HISTORY``)
@@ -105,7 +106,7 @@ class Controller:
         self._cpu: deque[float] = deque(maxlen=SOLVE_HISTORY)
         self._iters: deque[int] = deque(maxlen=SOLVE_HISTORY)
         self._last_status = "hold"
-        self._counts = (0, 0, 0)          # (solves, deadline misses, failures), read from the MPC
+        self._counts = (0, 0, 0, 0)       # (solves, deadline misses, failures, cold retries), read from the MPC
         self._accepted: Any | None = None  # copy of the MPC's current plan after the last solve
         self._first_solved = False         # a first solve ran (prime, or step's synchronous one)
         self._worker_error: BaseException | None = None
@@ -196,10 +197,10 @@ class Controller:
         # Counters are copied from the MPC by the thread that ran the solve, so reading them
         # never touches the MPC while a solve is running.
         with self._lock:
-            solves_done, misses, failures = self._counts
+            solves_done, misses, failures, retries = self._counts
             return ControllerStats(
                 steps=self._steps, replans=self._replans, solves=solves_done,
-                deadline_misses=misses, failures=failures,
+                deadline_misses=misses, failures=failures, cold_retries=retries,
                 replans_skipped=self._skipped, replans_dropped=self._dropped,
                 solve_times_s=tail(self._times), solve_cpu_times_s=tail(self._cpu),
                 iterations=tail(self._iters), last_plan_status=self._last_status)
@@ -253,7 +254,8 @@ class Controller:
     def _record(self, t_s: float, plan: Any, accepted: Any, cpu_s: float, solver_status: str) -> None:
         """Bookkeeping after the solve observed at t_s [s] (caller holds the lock in real-time
         mode)."""
-        self._counts = (self.mpc.solves, self.mpc.deadline_misses, self.mpc.failures)
+        self._counts = (self.mpc.solves, self.mpc.deadline_misses, self.mpc.failures,
+                        self.mpc.cold_retries)
         self._accepted = accepted
         self._times.append(plan.solve_time_s)
         self._cpu.append(cpu_s)
@@ -310,7 +312,8 @@ class Controller:
                 cpu = time.thread_time() - c0
                 accepted = self.mpc.plan
                 solver_status = self.mpc.last_solver_status
-                counts = (self.mpc.solves, self.mpc.deadline_misses, self.mpc.failures)
+                counts = (self.mpc.solves, self.mpc.deadline_misses, self.mpc.failures,
+                          self.mpc.cold_retries)
             except BaseException as e:  # surfaced by the next step()
                 with self._wake:
                     self._worker_error = e

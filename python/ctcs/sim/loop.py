@@ -31,6 +31,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from ctcs.capability import ExactEvaluator
+from ctcs.capability.trot import trot_balance
 from ctcs.control import Controller, ControllerConfig, default_controller_config, reference_from_task
 from ctcs.loads import ee_payload_kg_for
 from ctcs.model import RobotModel, load_robot
@@ -118,6 +120,9 @@ class SimResult:
     support_contact_fraction: float
     support_normal_force_mean_N: float
     support_slip_m: float | None      #: sticking only: largest tangential drift of the contact point
+    #: walking only: the start candidate's two trot phases hold with base accelerations that
+    #: cancel over a cycle (ctcs.capability.trot; False: a trot of it is likely to drift or fall)
+    trot_balanced: bool | None
     mpc_solve_s: dict[str, float | None]          #: wall-clock solve time p50/p99/max [s]
     mpc_solve_cpu_s: dict[str, float | None]      #: solving thread's CPU time p50/p99/max [s]
     mpc_iterations: dict[str, float | None]
@@ -125,6 +130,7 @@ class SimResult:
     deadline_misses: int
     solves_over_budget: int           #: solves slower than loop.solve_deadline_s (wall clock)
     mpc_failures: int
+    mpc_cold_retries: int             #: solves whose warm start failed and were run again cold
     replans_dropped: int
     tracker_qp_not_optimal: int
     real_time_factor: float
@@ -185,6 +191,16 @@ class ClosedLoop:
         if q0.shape != (self.robot.nq,) or not np.all(np.isfinite(q0)):
             raise SimError(f"q_start: expected {self.robot.nq} finite numbers, got shape {q0.shape}")
         self.q_start = q0.copy()
+        #: walking: whether the start candidate's trot phases balance over a cycle (else None)
+        self.trot_balanced: bool | None = None
+        if task.walking:
+            si = [s.name for s in self.scene.surfaces].index(self.surface.name)
+            bal = trot_balance(ExactEvaluator(self.robot, self.scene), task, q0, si)
+            self.trot_balanced = bal.feasible
+            if not bal.feasible:
+                log.warning("the start candidate's trot phases do not balance over a cycle (coupled "
+                            "T1: %s, phases %s): the trot is likely to drift or fall", bal.status,
+                            bal.phases_feasible)
         self.pushes = tuple(pushes)
         self.plan_drops = tuple(plan_drops)
         self.support_friction = task.support_friction
@@ -371,12 +387,13 @@ class ClosedLoop:
                 tr.support_normal_force_N > self.config.contact_force_threshold_N),
             support_normal_force_mean_N=float(np.mean(tr.support_normal_force_N)),
             support_slip_m=slip,
+            trot_balanced=self.trot_balanced,
             mpc_solve_s=metrics.summary(solve_t),
             mpc_solve_cpu_s=metrics.summary(np.asarray(st.solve_cpu_times_s, dtype=float)),
             mpc_iterations=metrics.summary(np.asarray(st.iterations, dtype=float)),
             solves=st.solves, deadline_misses=st.deadline_misses,
             solves_over_budget=int(np.count_nonzero(solve_t > budget)),
-            mpc_failures=st.failures, replans_dropped=st.replans_dropped,
+            mpc_failures=st.failures, mpc_cold_retries=st.cold_retries, replans_dropped=st.replans_dropped,
             tracker_qp_not_optimal=qp_bad,
             real_time_factor=sim_t / wall if wall > 0 else math.inf, wall_time_s=wall,
             trace=tr if keep_trace else None,

@@ -47,6 +47,8 @@ class Mpc {
   /// Ipopt's return of the latest solve, e.g. "success", "maxiter_exceeded",
   /// "local_infeasibility" ("none" before the first solve).
   std::string last_solver_status() const;
+  /// Solves whose warm start failed and that were run again from a cold start.
+  int cold_retries() const;
   /// Forget the previous solution: the next solve starts cold.
   void reset_warm_start();
 

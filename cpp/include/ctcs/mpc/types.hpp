@@ -143,6 +143,9 @@ struct MpcSettings {
   double ipopt_mu_init_warm = kUnset;
   double ipopt_warm_start_push = kUnset;    ///< warm_start_{bound,slack_bound,mult_bound}_{push,frac}
   bool warm_start_duals = false;
+  /// A warm-started solve that fails (not at its deadline) is run once more from a cold
+  /// start while the deadline leaves time.
+  bool ipopt_cold_retry = false;
   int ipopt_mumps_pivot_order = kUnsetInt;        ///< MUMPS ordering (0 = AMD; Ipopt default 7 = auto)
   bool ipopt_mumps_scaling = false;       ///< MUMPS scaling / permuting scaling on or off
   int ipopt_print_level = kUnsetInt;
