@@ -1,7 +1,8 @@
 """Closed-loop outcome of the selections over the task grid (a benchmark, not a test).
 
     python benchmarks/closed_loop_sweep.py [--json] [--modes M ...] [--directions K ...]
-        [--magnitudes N ...] [--duration S] [--jobs J] [--set SECTION[.SUB].KEY=VALUE ...] [--out FILE]
+        [--magnitudes N ...] [--duration S] [--jobs J] [--set SECTION[.SUB].KEY=VALUE ...]
+        [--trot-balance] [--out FILE]
 
 For every condition ``paper/<mode>/<direction>/<magnitude>`` this runs what ``ctcs sim`` runs
 (the ``SimConfig`` defaults: CTCS selection with 200 candidates per surface, seed 0, the
@@ -81,14 +82,15 @@ def _controller_config(overrides: list[str]):
     return cfg
 
 
-def _run(job: tuple[str, float, float, list[str]]) -> dict:
-    name, magnitude_N, duration_s, overrides = job
-    from ctcs.sim import ClosedLoop, SimError
+def _run(job: tuple[str, float, float, list[str], bool | None]) -> dict:
+    name, magnitude_N, duration_s, overrides, trot_balance = job
+    from ctcs.sim import ClosedLoop, SimConfig, SimError
     from ctcs.task import preset
 
     t0 = time.perf_counter()
     try:
-        r = ClosedLoop(preset(name), controller_config=_controller_config(overrides)).run(
+        r = ClosedLoop(preset(name), config=SimConfig(trot_balance=trot_balance),
+                       controller_config=_controller_config(overrides)).run(
             duration_s, keep_trace=False).to_dict()
     except SimError as e:   # no certified selection for this condition
         return {"name": name, "magnitude_N": magnitude_N, "error": str(e),
@@ -134,13 +136,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=4.0, help="simulated seconds per run")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    ap.add_argument("--trot-balance", action=argparse.BooleanOptionalAction, default=None,
+                    help="select with the trot-balance rule (default: configs/ctcs.yaml)")
     ap.add_argument("--out", help="one JSON line per condition")
     ap.add_argument("--json", action="store_true", help="print one JSON document")
     a = ap.parse_args(argv)
     if not a.duration > 0 or a.jobs < 1:
         ap.error("--duration must be > 0 and --jobs >= 1")
     _controller_config(a.set)              # fail early on a bad --set
-    jobs = [(f"paper/{m}/{k}/{f:g}", f, a.duration, a.set)
+    jobs = [(f"paper/{m}/{k}/{f:g}", f, a.duration, a.set, a.trot_balance)
             for m in a.modes for k in a.directions for f in a.magnitudes]
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     t0 = time.perf_counter()
@@ -160,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     if out:
         out.close()
     doc = {"benchmark": "closed_loop_sweep", "duration_s": a.duration, "set": a.set,
+           "trot_balance": a.trot_balance,
            "held_ee_rmse_mm": HELD_EE_RMSE_MM, "held_contact_share": HELD_CONTACT_SHARE,
            "modes": {m: _summary(rows, m) for m in a.modes}, "wall_s": time.perf_counter() - t0}
     if a.json:

@@ -59,3 +59,4 @@ ctcs:
   n_short: 500                # shortlist evaluated exactly
   consensus_margin: 0.25      # Ĵ: median reserves over the anchors within d_own + this (metric units; null: own anchor only; docs/selection.md)
   fixed_contact_surface: wall # Fixed-Contact baseline: the candidate nearest the nominal θ here
+  trot_balance: false         # walking: select the best exact candidate whose two trot phases balance over a gait cycle (a0 + a1 = 0; ctcs.capability.trot); false: SPEC §6 as written

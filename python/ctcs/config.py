@@ -96,6 +96,7 @@ class CtcsConfig:
     n_short: int
     consensus_margin: float | None
     fixed_contact_surface: str
+    trot_balance: bool
 
 
 @dataclass(frozen=True)
@@ -133,6 +134,12 @@ def _pair(v: Any) -> tuple[float, float]:
     return (a, b)
 
 
+def _bool(v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise ValueError(f"expected true or false, got {v!r}")
+    return v
+
+
 def _margin_or_none(v: Any) -> float | None:
     if v is None:
         return None
@@ -158,7 +165,8 @@ def load_config(path: str | Path | None = None) -> Config:
         lp=_section(raw, "lp", LpConfig),
         acquisition=_section(raw, "acquisition", AcquisitionConfig),
         candidates=_section(raw, "candidates", CandidateConfig, cand_pairs),
-        ctcs=_section(raw, "ctcs", CtcsConfig, {"consensus_margin": _margin_or_none}),
+        ctcs=_section(raw, "ctcs", CtcsConfig, {"consensus_margin": _margin_or_none,
+                                                 "trot_balance": _bool}),
         source_path=p,
     )
 

@@ -46,6 +46,7 @@ def test_sticking_holds_the_end_effector_under_load(sticking_start, scene, robot
     assert resid < 0.05 * err
     assert r.mpc_failures == 0 and r.solves == 20
     assert r.support_friction == "static"
+    assert r.trot_balanced is None  # no trot
 
 
 def test_table_stance_holds_a_sideways_pull(table_pull_start, scene, robot):
@@ -76,6 +77,7 @@ def test_walking_trots_along_the_surface(walking_start, scene, robot):
     r = loop.run(3.0)
     assert not r.fell
     assert r.support_friction == "kinetic"
+    assert r.trot_balanced is True  # its trot phases balance over a cycle (ctcs.capability.trot)
     assert r.ee_position_rmse_m < 0.020
     assert r.base_velocity_mean_error_mps is not None
     assert abs(r.base_velocity_mean_error_mps) < 0.01

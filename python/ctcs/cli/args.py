@@ -19,6 +19,14 @@ def add_task_args(p: argparse.ArgumentParser | argparse._MutuallyExclusiveGroup)
                    help="paper/<sticking|walking>/<direction 0-13>/<magnitude N>")
 
 
+def add_trot_balance_arg(p: argparse.ArgumentParser) -> None:
+    """--trot-balance / --no-trot-balance (default: configs/ctcs.yaml ctcs.trot_balance)."""
+    p.add_argument("--trot-balance", action=argparse.BooleanOptionalAction, default=None,
+                   help="walking: select the best candidate whose two trot phases balance over "
+                   "a gait cycle (base accelerations a0 + a1 = 0; docs/formulation.md) "
+                   "(default: configs/ctcs.yaml ctcs.trot_balance, off)")
+
+
 def task_from_args(args: argparse.Namespace):
     """The TaskSpec of exactly one of ``args.task`` / ``args.preset``."""
     from ctcs.task import TaskSpec, preset

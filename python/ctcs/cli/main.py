@@ -14,7 +14,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from ctcs.cli.args import add_task_args, positive_int, seed, task_from_args
+from ctcs.cli.args import add_task_args, add_trot_balance_arg, positive_int, seed, task_from_args
 
 log = logging.getLogger("ctcs")
 
@@ -99,7 +99,8 @@ def _cmd_select(args: argparse.Namespace) -> int:
     task = task_from_args(args)
     log.info("select: %s, method %s", task.name or args.task, args.method)
     res = select(task, scene=args.scene, method=args.method,
-                 candidates_per_surface=args.candidates_per_surface, seed=args.seed)
+                 candidates_per_surface=args.candidates_per_surface, seed=args.seed,
+                 trot_balance=args.trot_balance)
     doc = res.to_dict()
     doc["task"] = task.to_dict()
 
@@ -255,6 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     sel.add_argument("--candidates-per-surface", type=positive_int, default=None, metavar="N",
                      help="N per surface (default: configs/ctcs.yaml)")
     sel.add_argument("--seed", type=seed, default=0, metavar="S")
+    add_trot_balance_arg(sel)
     sel.add_argument("--json", action="store_true", help="print one JSON document")
     sel.set_defaults(func=_cmd_select)
 

@@ -18,7 +18,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ctcs.cli.args import add_task_args, positive_float, positive_int, seed, task_from_args
+from ctcs.cli.args import (
+    add_task_args,
+    add_trot_balance_arg,
+    positive_float,
+    positive_int,
+    seed,
+    task_from_args,
+)
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +58,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    metavar="N", help=f"selection: candidates per surface (default {d.candidates_per_surface})")
     p.add_argument("--seed", type=seed, default=d.seed, metavar="S",
                    help=f"selection: sampling seed (default {d.seed})")
+    add_trot_balance_arg(p)
     p.add_argument("--ee-load", choices=EE_LOADS, default=d.ee_load,
                    help="the task's end-effector load in the twin: 'hung' — its downward part "
                    "a mass hung on the end effector, whose inertia the arm and the wrist sensor "
@@ -92,9 +100,12 @@ def _text(d: dict[str, Any]) -> str:
         f"{f(d['ee_payload_kg'])} kg hung)   base velocity mean error "
         f"{f(d['base_velocity_mean_error_mps'])} m/s",
         f"support contact {f(d['support_contact_fraction'], 100, '.1f')} %   mean normal force "
-        f"{f(d['support_normal_force_mean_N'])} N",
+        f"{f(d['support_normal_force_mean_N'])} N"
+        + ("" if d["trot_balanced"] is None else
+           "   trot phases balance over a cycle: " + ("yes" if d["trot_balanced"] else "NO")),
         f"MPC solve p50 {f(s['p50'], 1e3)} ms  p99 {f(s['p99'], 1e3)} ms  max {f(s['max'], 1e3)} ms   "
-        f"solves {d['solves']}  deadline misses {d['deadline_misses']}  failures {d['mpc_failures']}   "
+        f"solves {d['solves']}  deadline misses {d['deadline_misses']}  failures {d['mpc_failures']} "
+        f"(cold retries {d['mpc_cold_retries']})   "
         f"real-time factor {f(d['real_time_factor'])}",
     ]
     return "\n".join(lines)
@@ -114,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
         check_video_path(args.video)
     scene = load_scene(args.scene)
     cfg = SimConfig(duration_s=args.duration, candidates_per_surface=args.candidates_per_surface,
-                    seed=args.seed, ee_load=args.ee_load)
+                    seed=args.seed, ee_load=args.ee_load, trot_balance=args.trot_balance)
     q0, surface = _load_q0(args.q0) if args.q0 else (None, None)
     log.info("sim: %s, %.3g s", task.name or args.task, args.duration)
     res = run_sim(task, duration_s=args.duration, scene=scene, config=cfg, q_start=q0,

@@ -21,14 +21,17 @@ def _evaluator_for(scene_path: str | None) -> ExactEvaluator:
 def select(task: TaskSpec, scene: Scene | str | None = None, method: str = "ctcs",
            candidates_per_surface: int | None = None, seed: int = 0, *,
            candidates: CandidateSet | None = None,
-           evaluator: ExactEvaluator | None = None) -> SelectionResult:
+           evaluator: ExactEvaluator | None = None,
+           trot_balance: bool | None = None) -> SelectionResult:
     """Select a support surface and whole-body configuration for ``task``.
 
     scene: a Scene, a scene file path, or None (the embedded default scene);
     method: one of :data:`~ctcs.selection.result.METHODS`;
     candidates_per_surface: N per surface (default: configs/ctcs.yaml);
     seed: candidate sampling seed; candidates: reuse a candidate set (then N and seed are
-    ignored). Returns a :class:`SelectionResult`; an uncertifiable task is a status, not an
+    ignored); trot_balance: walking, take the best candidate whose two trot phases balance
+    over a gait cycle (:mod:`ctcs.capability.trot`; None: configs ``ctcs.trot_balance``, off).
+    Returns a :class:`SelectionResult`; an uncertifiable task is a status, not an
     exception. Bad input raises TaskError / ValueError before any work."""
     if not isinstance(task, TaskSpec):
         raise TaskError(f"task: expected a TaskSpec, got {type(task).__name__}")
@@ -42,4 +45,4 @@ def select(task: TaskSpec, scene: Scene | str | None = None, method: str = "ctcs
     task.check_scene(evaluator.scene)
     cands = candidates if candidates is not None else make_candidates(
         task, evaluator, candidates_per_surface, seed)
-    return ConditionRun(task, cands, evaluator).run(method)
+    return ConditionRun(task, cands, evaluator, trot_balance=trot_balance).run(method)

@@ -23,6 +23,7 @@ import numpy as np
 
 from ctcs.candidates import CandidateRealizer, CandidateSet
 from ctcs.capability import ExactEvaluator
+from ctcs.capability.trot import trot_balance
 from ctcs.selection.context import Condition
 from ctcs.selection.ctcs import Ctcs
 from ctcs.selection.grouping import theta_weights
@@ -39,10 +40,15 @@ class MethodError(ValueError):
 class ConditionRun:
     """All methods of one task condition on one shared candidate set."""
 
-    def __init__(self, task: TaskSpec, candidates: CandidateSet, evaluator: ExactEvaluator) -> None:
+    def __init__(self, task: TaskSpec, candidates: CandidateSet, evaluator: ExactEvaluator, *,
+                 trot_balance: bool | None = None) -> None:
+        """trot_balance: walking, select the best exact candidate whose trot phases balance
+        over a cycle (:mod:`ctcs.capability.trot`); None: configs ``ctcs.trot_balance``."""
         self.task = task
         self.candidates = candidates
         self.evaluator = evaluator
+        self.trot_balance = (evaluator.config.ctcs.trot_balance if trot_balance is None
+                             else bool(trot_balance)) and task.walking
         self._screens: dict[tuple, tuple[np.ndarray, float, int]] = {}
 
     def condition(self, *, ground_only: bool = False, phases=None) -> Condition:
@@ -85,8 +91,28 @@ class ConditionRun:
             algo = Ctcs(cond, self.evaluator.config.ctcs, **variant)
             ranked = algo.run()
             stages, counts = algo.stats.timings_s, algo.stats.counts
+        ranked = self._balanced(cond, ranked, stages, counts)
         elapsed = time.perf_counter() - t0
         return self._result(method, cond, ranked, elapsed, stages, counts)
+
+    def _balanced(self, cond: Condition, ranked: np.ndarray, stages: dict[str, float],
+                  counts: dict[str, int]) -> np.ndarray:
+        """With ``trot_balance``: the first of ``ranked`` (exact, by decreasing J) whose trot
+        phases balance over a cycle, or none; otherwise ``ranked`` unchanged."""
+        if not self.trot_balance:
+            return ranked
+        t0 = time.perf_counter()
+        out = np.zeros(0, dtype=int)
+        checks = 0
+        for i in ranked:
+            checks += 1
+            if trot_balance(self.evaluator, self.task, self.candidates.q[i], int(cond.scene_index[i]),
+                            ground_only=cond.ground_only).feasible:
+                out = np.array([i])
+                break
+        stages["trot_balance"] = time.perf_counter() - t0
+        counts["trot_balance_checks"] = checks
+        return out
 
     def _exhaustive(self, cond: Condition) -> np.ndarray:
         d1 = cond.d1
@@ -128,9 +154,11 @@ class ConditionRun:
             if trot.screen()[best[0]]:
                 trot.exact(best)
                 ranked = best
-        elapsed = time.perf_counter() - t0
         counts = dict(algo.stats.counts)
-        res = self._result("ctcs-ffs", trot, ranked, elapsed, algo.stats.timings_s, counts,
+        stages = dict(algo.stats.timings_s)
+        ranked = self._balanced(trot, ranked, stages, counts)
+        elapsed = time.perf_counter() - t0
+        res = self._result("ctcs-ffs", trot, ranked, elapsed, stages, counts,
                            extra_lp=four.lp_solves, extra_exact=four.exact_evaluations,
                            d1=int(four.screen().sum()))
         return res

@@ -41,6 +41,9 @@ class SimConfig:
     candidates_per_surface: int = 200        #: selection: candidates per surface
     seed: int = 0                            #: selection: sampling seed
     selection_method: str = "ctcs"           #: selection: method (ctcs.selection METHODS)
+    #: selection: walking, the best candidate whose trot phases balance over a cycle
+    #: (ctcs.capability.trot); None: configs/ctcs.yaml ``ctcs.trot_balance``
+    trot_balance: bool | None = None
     fall_height_fraction: float = 0.6        #: fallen below this × initial base height
     fall_tilt_rad: float = 0.6               #: fallen beyond this base tilt [rad]
     contact_force_threshold_N: float = 1.0   #: plate–surface normal force for "in contact" [N]
@@ -82,6 +85,8 @@ class SimConfig:
                 raise SimConfigError(f"{name}: must be an integer >= 1, got {v!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SimConfigError(f"seed: must be an integer >= 0, got {self.seed!r}")
+        if self.trot_balance is not None and not isinstance(self.trot_balance, bool):
+            raise SimConfigError(f"trot_balance: must be true, false or None, got {self.trot_balance!r}")
         if self.plate_contact not in ("auto", "pad", "box"):
             raise SimConfigError(f"plate_contact: must be 'auto', 'pad' or 'box', got {self.plate_contact!r}")
         if self.kinetic_friction not in ("explicit", "solver"):

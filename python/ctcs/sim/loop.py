@@ -154,7 +154,8 @@ def select_start(task: TaskSpec, scene: Scene, config: SimConfig) -> tuple[np.nd
     from ctcs.selection import select
 
     res = select(task, scene=scene, method=config.selection_method,
-                 candidates_per_surface=config.candidates_per_surface, seed=config.seed)
+                 candidates_per_surface=config.candidates_per_surface, seed=config.seed,
+                 trot_balance=config.trot_balance)
     if not res.certified or res.q is None or res.surface is None:
         raise SimError(f"selection found no certified candidate for this task ({res.status.value})")
     log.info("selected %s (J %.4f) with %s, %d candidates per surface", res.surface,
