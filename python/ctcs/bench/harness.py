@@ -90,14 +90,15 @@ def condition_seed(seed: int, grid_index: int) -> int:
 # ------------------------------------------------------------------------------ one condition
 def evaluate_condition(evaluator: ExactEvaluator, preset_name: str, *, seed: int,
                        candidates_per_surface: int | None, methods: Sequence[str],
-                       grid_index: int = -1) -> ConditionRecord:
+                       grid_index: int = -1, trot_balance: bool | None = None) -> ConditionRecord:
     """Generate one candidate set for ``preset_name`` (candidate seed ``seed``), screen T1
-    once, run every method on it; returns the record (D1 per surface with the support)."""
+    once, run every method on it; returns the record (D1 per surface with the support).
+    trot_balance: the selection rule of ``ctcs.selection`` (None: configs default)."""
     task = preset(preset_name)
     cands = generate_candidates(task, evaluator.scene, per_surface=candidates_per_surface,
                                 seed=int(seed), threads=evaluator.threads,
                                 robot=evaluator.robot, config=evaluator.config)
-    run = ConditionRun(task, cands, evaluator)
+    run = ConditionRun(task, cands, evaluator, trot_balance=trot_balance)
     t1 = run.condition().screen()
     names = cands.surface_names
     sidx = np.asarray(cands.surface_index, dtype=int)
@@ -119,11 +120,12 @@ def _init_worker() -> None:
     _WORKER["evaluator"] = ExactEvaluator(threads=1)
 
 
-def _worker_condition(job: tuple[str, int, int, int | None, tuple[str, ...]]) -> ConditionRecord:
-    name, grid_index, seed, per_surface, methods = job
+def _worker_condition(job: tuple[str, int, int, int | None, tuple[str, ...], bool | None]
+                      ) -> ConditionRecord:
+    name, grid_index, seed, per_surface, methods, trot_balance = job
     return evaluate_condition(_WORKER["evaluator"], name, seed=seed,
                               candidates_per_surface=per_surface, methods=methods,
-                              grid_index=grid_index)
+                              grid_index=grid_index, trot_balance=trot_balance)
 
 
 # ------------------------------------------------------------------------------ the run
@@ -131,13 +133,15 @@ def run_bench(mode: str, conditions: str | int = "all", candidates_per_surface: 
               methods: Sequence[str] | str | None = None, seed: int = 0, jobs: int = 1,
               out_dir: str | Path | None = None, progress: bool = True, *,
               evaluator: ExactEvaluator | None = None, write: bool = True,
-              plots: bool = True) -> BenchReport:
+              plots: bool = True, trot_balance: bool | None = None) -> BenchReport:
     """Run Table I for one mode and (write) save bench.json, bench.csv, table.md, PNGs.
 
     conditions: "all" or K (spread evenly over the grid); candidates_per_surface: N per
     surface (None: configs default); methods: names (None: all of METHODS); seed: integer
     ≥ 0; jobs: worker processes (1: in this process, with ``evaluator`` if given);
-    out_dir: default ``out/bench/<mode>``; progress: a one-line counter on stderr."""
+    out_dir: default ``out/bench/<mode>``; progress: a one-line counter on stderr;
+    trot_balance: walking, the trot-balance selection rule for every method (None: configs
+    ``ctcs.trot_balance``; docs/formulation.md)."""
     check_mode(mode)
     grid = paper_grid(mode)
     picked = pick_conditions(mode, conditions)
@@ -155,7 +159,8 @@ def run_bench(mode: str, conditions: str | int = "all", candidates_per_surface: 
     if evaluator is not None and jobs > 1:
         raise BenchError("evaluator: only with jobs=1 (workers build their own)")
     per_surface = None if candidates_per_surface is None else int(candidates_per_surface)
-    jobs_list = [(grid[i], i, condition_seed(seed, i), per_surface, meths) for i in picked]
+    jobs_list = [(grid[i], i, condition_seed(seed, i), per_surface, meths, trot_balance)
+                 for i in picked]
     workers = min(int(jobs), len(jobs_list))
     log.info("bench %s: %d condition(s) x %d method(s), %s candidates per surface, seed %d, "
              "%d worker(s)", mode, len(jobs_list), len(meths),
@@ -169,7 +174,7 @@ def run_bench(mode: str, conditions: str | int = "all", candidates_per_surface: 
         bar.close()
     report = BenchReport(mode=mode, methods=meths, records=tuple(records),
                          candidates_per_surface=per_surface, seed=int(seed), jobs=workers,
-                         wall_time_s=time.perf_counter() - t0)
+                         wall_time_s=time.perf_counter() - t0, trot_balance=trot_balance)
     if write:
         out = Path("out") / "bench" / mode if out_dir is None else Path(out_dir)
         report = replace(report, files=report.write(out, plots=plots))
@@ -184,9 +189,9 @@ def _run_jobs(jobs_list: list[tuple[Any, ...]], workers: int, evaluator: ExactEv
         # scheduling, so with more threads exact values vary run to run at ~1e-13.
         ev = evaluator if evaluator is not None else ExactEvaluator(threads=1)
         out = []
-        for name, i, s, n, meths in jobs_list:
+        for name, i, s, n, meths, tb in jobs_list:
             out.append(evaluate_condition(ev, name, seed=s, candidates_per_surface=n,
-                                          methods=meths, grid_index=i))
+                                          methods=meths, grid_index=i, trot_balance=tb))
             bar.advance()
         return out
     ctx = multiprocessing.get_context("spawn")

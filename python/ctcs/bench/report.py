@@ -33,7 +33,8 @@ class BenchReport:
 
     methods: in the order requested; records: one per condition, in grid order;
     candidates_per_surface: None = configs default; wall_time_s: the whole run [s];
-    files: what :meth:`write` produced (name → path), when run_bench wrote them."""
+    files: what :meth:`write` produced (name → path), when run_bench wrote them;
+    trot_balance: the selection rule as run_bench was asked for it (None: configs default)."""
 
     mode: str
     methods: tuple[str, ...]
@@ -43,6 +44,7 @@ class BenchReport:
     jobs: int
     wall_time_s: float
     files: dict[str, Path] = field(default_factory=dict)
+    trot_balance: bool | None = None
 
     @property
     def surfaces(self) -> list[str]:
@@ -59,6 +61,7 @@ class BenchReport:
             "candidates_per_surface": self.candidates_per_surface,
             "seed": self.seed,
             "jobs": self.jobs,
+            "trot_balance": self.trot_balance,
             "methods": {m: r.to_dict() for m, r in rows.items()},
             "surfaces": surfaces,
             "surface_availability_d1": d1_availability(self.records, surfaces),
@@ -125,4 +128,5 @@ class BenchReport:
         return cls(mode=s["mode"], methods=tuple(s["methods"]),
                    records=tuple(ConditionRecord.from_dict(r) for r in doc["conditions"]),
                    candidates_per_surface=s["candidates_per_surface"], seed=int(s["seed"]),
-                   jobs=int(s["jobs"]), wall_time_s=float(s["wall_time_s"]))
+                   jobs=int(s["jobs"]), wall_time_s=float(s["wall_time_s"]),
+                   trot_balance=s.get("trot_balance"))

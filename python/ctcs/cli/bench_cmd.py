@@ -12,7 +12,7 @@ import argparse
 import json
 import sys
 
-from ctcs.cli.args import int_at_least
+from ctcs.cli.args import add_trot_balance_arg, int_at_least
 
 _DEFAULT_OUT = "out/bench/<mode>"
 
@@ -44,6 +44,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="worker processes running conditions in parallel (default 1)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help=f"output directory (default {_DEFAULT_OUT})")
+    add_trot_balance_arg(p)
     p.add_argument("--json", action="store_true",
                    help="print the summary (rows per method, surface rates) as one JSON document")
     p.set_defaults(func=run_bench_command)
@@ -74,7 +75,7 @@ def run_bench_command(args: argparse.Namespace) -> int:
         raise BenchCliError(f"--{e}") from None
 
     report = run_bench(args.mode, conditions, per_surface, methods, seed=seed, jobs=jobs,
-                       out_dir=args.out, progress=True)
+                       out_dir=args.out, progress=True, trot_balance=args.trot_balance)
     if args.json:
         sys.stdout.write(json.dumps(report.summary(), indent=2) + "\n")
     else:
