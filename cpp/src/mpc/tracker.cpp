@@ -44,6 +44,8 @@ constexpr double kArmDampingM2 = 1e-4;
 /// The EE's world task sees its position and velocity errors saturated at these norms [m, m/s]
 /// (a fall or a transient must not swing the arm at full gain; tracking errors are ~mm).
 constexpr double kEeErrorMaxM = 0.02;
+/// A swing lasts at least this long [s] (one that starts at its scheduled touchdown).
+constexpr double kSwingMinDurationS = 1e-3;
 constexpr double kEeVelocityErrorMaxMps = 0.2;
 
 /// v indices of the joints from below the root joint down to frame f, in chain order (base → f).
@@ -194,7 +196,7 @@ std::tuple<Vector3d, Vector3d, Vector3d> Tracker::Impl::swing(int i, double t) c
   // the foot lifted after its half period began (a trot that starts part-way into a phase).
   const double half = 0.5 * ref.gait.period_s;
   const double t0 = liftoff_t[i];
-  const double Tsw = std::max(touchdown_t[i] - t0, 1e-3);
+  const double Tsw = std::max(touchdown_t[i] - t0, kSwingMinDurationS);
   const double sr = (t - t0) / Tsw;
   const double sv = std::min(std::max(sr, 0.0), 1.0);
   const Vector3d& vd = ref.base_velocity_mps;

@@ -23,10 +23,6 @@ from ctcs import _core
 from ctcs.capability.evaluator import EvalStatus, ExactEvaluator, LpKind, LpSpec
 from ctcs.task import TaskSpec
 
-#: Columns per stance foot in the whole-body LP (p_x, m_x, p_y, m_y, f_z; docs/formulation.md).
-FOOT_COLUMNS = 5
-#: Columns of the support force: sliding (walking) one, sticking the four pyramid edges.
-SUPPORT_COLUMNS = {True: 1, False: 4}
 _ACCEL = 6  # a_b = a⁺ − a⁻, (lin xyz, ang xyz), base frame
 
 
@@ -45,8 +41,17 @@ class TrotBalance:
     base_acceleration: np.ndarray | None
 
 
-def _acceleration_column(task: TaskSpec, stance_feet: int, support: bool) -> int:
-    return FOOT_COLUMNS * stance_feet + (SUPPORT_COLUMNS[task.walking] if support else 0)
+def _acceleration_column(col_hi: np.ndarray, amax: np.ndarray) -> int:
+    """The first a⁺ column of a trot phase's T1 LP: the one run of 12 columns bounded by the
+    acceleration limits (lin ×3, ang ×3, for a⁺ then a⁻); the feet and the support are bounded
+    by forces [N] or not at all (docs/formulation.md, Columns)."""
+    pattern = np.tile(amax, 2)
+    hits = [k for k in range(len(col_hi) - 2 * _ACCEL + 1)
+            if np.array_equal(col_hi[k:k + 2 * _ACCEL], pattern)]
+    if len(hits) != 1:
+        raise RuntimeError(f"trot_balance: expected one run of acceleration columns in the LP, "
+                           f"found {len(hits)}")
+    return hits[0]
 
 
 def coupled_lp(evaluator: ExactEvaluator, task: TaskSpec, q: np.ndarray, surface_index: int, *,
@@ -66,14 +71,10 @@ def coupled_lp(evaluator: ExactEvaluator, task: TaskSpec, q: np.ndarray, surface
     lim = evaluator.limits
     amax = np.array([lim.base_lin_accel_max_mps2] * 3 + [lim.base_ang_accel_max_radps2] * 3)
     blocks = []
-    for ph, d in enumerate(lps):
+    for d in lps:
         if d["status"] in (EvalStatus.INFEASIBLE_AT_ASSEMBLY, EvalStatus.INVALID_DATA):
             return None, EvalStatus(d["status"]).name.lower(), phases_ok
-        a0 = _acceleration_column(task, len(task.phases[ph]), not ground_only)
-        hi = np.asarray(d["col_hi"], dtype=float)
-        if not np.allclose(hi[a0:a0 + 2 * _ACCEL], np.tile(amax, 2)):
-            raise RuntimeError("trot_balance: the LP's acceleration columns are not where the "
-                               "layout of docs/formulation.md puts them")
+        a0 = _acceleration_column(np.asarray(d["col_hi"], dtype=float), amax)
         blocks.append((np.asarray(d["A"], dtype=float), d, a0))
     n = sum(A.shape[1] for A, _, _ in blocks)
     m = sum(A.shape[0] for A, _, _ in blocks) + _ACCEL
