@@ -102,6 +102,7 @@ def _run(job: tuple[str, float, float, list[str], bool | None]) -> dict:
             "contact_share": r["support_contact_fraction"],
             "force_magnitude_rmse_N": r["force_magnitude_rmse_N"],
             "mpc_failures": r["mpc_failures"], "trot_balanced": r["trot_balanced"],
+            "safe_stop_s": r["safe_stop_s"],
             "wall_s": time.perf_counter() - t0}
 
 

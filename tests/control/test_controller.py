@@ -52,6 +52,38 @@ def test_lockstep_is_deterministic_and_replans_at_10_hz(robot, cfg):
     np.testing.assert_allclose(c1[-1].q_des, q0[7:], atol=2e-2)
 
 
+@pytest.mark.parametrize("after", [1, 0])
+def test_failed_solves_while_trotting_make_the_robot_stand_at_the_next_touchdown(robot, cfg, q_balanced, after):
+    """Every solve fails (Ipopt limited to one iteration). With the safe stop after one
+    failure, the trot is replaced at the next half-period boundary by a four-foot stand at the
+    measured configuration, the tool held where its reference was then, with the task's
+    wrench; with 0 the trot goes on."""
+    mpc = dataclasses.replace(cfg.mpc, ipopt=dataclasses.replace(cfg.mpc.ipopt, max_iter=1))
+    config = dataclasses.replace(cfg, mpc=mpc, loop=dataclasses.replace(cfg.loop, safe_stop_after_failures=after))
+    ref = make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0, 0],
+                         ee_wrench=[0, 0, -10, 0, 0, 0])
+    ctrl = Controller(ref, mode="lockstep", config=config)
+    dt = cfg.loop.control_period_s
+    half = 0.5 * cfg.gait.trot_period_s
+    stances = [list(c.stance) for c in _run(ctrl, q_balanced, np.zeros(robot.nv), 0.6, dt)]
+    st = ctrl.stats
+    assert st.failures >= 1
+    if after == 0:
+        assert st.safe_stop_s is None and ctrl.reference is ref
+        assert stances[-1] != [True] * 4
+        return
+    # The first solve (t = 0) fails; the stand takes over when FR+RL land, at t = T/2.
+    assert st.safe_stop_s == pytest.approx(half)
+    k = int(round(half / dt))
+    assert stances[k - 1] == [True, False, False, True] and all(s == [True] * 4 for s in stances[k:])
+    stand = ctrl.reference
+    assert stand.gait.kind.name == "STAND"
+    np.testing.assert_allclose(np.asarray(stand.base_velocity_mps), 0.0)
+    np.testing.assert_allclose(np.asarray(stand.ee_wrench), np.asarray(ref.ee_wrench))
+    np.testing.assert_allclose(np.asarray(stand.ee_position_m), np.asarray(ref.ee_position_at(half)), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(stand.q_ref), q_balanced, atol=1e-12)
+
+
 def test_realtime_worker_hands_over_plans_and_counts_misses(robot, cfg):
     q0 = robot.nominal_stand
     ref = make_reference(q0)

@@ -34,6 +34,13 @@ def walking_start(scene):
 
 
 @pytest.fixture(scope="session")
+def heavy_walk_start(scene):
+    """(task, q, surface) for paper/walking/7/40 (40 N at the tool while walking along the wall;
+    its MPC fails after about 1.5 s)."""
+    return _start("paper/walking/7/40", scene)
+
+
+@pytest.fixture(scope="session")
 def table_pull_start(scene):
     """(task, q, surface) for paper/sticking/3/50 (50 N pulling the EE away from the support;
     selected on a table)."""

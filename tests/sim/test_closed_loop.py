@@ -114,6 +114,30 @@ def test_holding_the_end_effector_in_world_quiets_the_hung_load(walking_start, s
     assert held.force_rmse_N < 0.7 * loose.force_rmse_N, (held.force_rmse_N, loose.force_rmse_N)
 
 
+def test_a_safe_stop_keeps_a_failing_trot_up(heavy_walk_start, scene, robot):
+    """walking/7/40: the MPC fails while trotting. With the safe stop (the default) the robot
+    stands at the next touchdown and stays up with the plate on the wall; without it, it runs
+    on the last plan and falls."""
+    import dataclasses
+
+    from ctcs.control import default_controller_config
+
+    cfg = default_controller_config()
+    assert cfg.loop.safe_stop_after_failures >= 1
+    stopped = _loop(heavy_walk_start, scene, robot).run(4.0)
+    assert stopped.safe_stop_s is not None and not stopped.fell
+    half = 0.5 * cfg.gait.trot_period_s
+    assert stopped.safe_stop_s / half == pytest.approx(round(stopped.safe_stop_s / half), abs=1e-6)
+    tr = stopped.trace
+    after = tr.t_s > stopped.safe_stop_s + 1.5  # it settles within ~1.5 s (7 cm back along x)
+    moved = np.linalg.norm(tr.base_position_m[-1] - tr.base_position_m[after][0])
+    assert moved < 0.005                                            # and then stands [m]
+    assert np.mean(tr.support_normal_force_N[after] > 1.0) > 0.9   # still leaning on the wall
+    off = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, safe_stop_after_failures=0))
+    going = _loop(heavy_walk_start, scene, robot, controller_config=off).run(3.0)
+    assert going.safe_stop_s is None and going.fell
+
+
 def test_push_on_the_base_is_rejected(sticking_start, scene, robot):
     push = Push(start_s=0.5, duration_s=0.1, force_N=(0.0, -40.0, 0.0))  # 4 N·s, away from the support
     r = _loop(sticking_start, scene, robot, pushes=(push,)).run(2.5)

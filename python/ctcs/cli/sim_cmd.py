@@ -94,7 +94,9 @@ def _text(d: dict[str, Any]) -> str:
     lines = [
         f"{d['mode']} on {d['surface']} (support friction {d['support_friction']}, "
         f"mu {d['support_mu']:g}), {d['duration_s']:.3g} s simulated, "
-        + ("FELL at %.3g s" % d["fell_at_s"] if d["fell"] else "stayed up"),
+        + ("FELL at %.3g s" % d["fell_at_s"] if d["fell"] else "stayed up")
+        + ("" if d["safe_stop_s"] is None else
+           f" (the MPC failed while trotting: safe stop, standing from {d['safe_stop_s']:.3g} s)"),
         f"EE position RMSE {f(d['ee_position_rmse_m'], 1e3)} mm   force RMSE "
         f"{f(d['force_rmse_N'])} N (magnitude {f(d['force_magnitude_rmse_N'])} N, "
         f"{f(d['ee_payload_kg'])} kg hung)   base velocity mean error "

@@ -81,6 +81,9 @@ class LoopConfig:
     replan_period_s: float
     control_period_s: float
     solve_deadline_s: float
+    #: while trotting, this many MPC failures in a row make the robot stand at the next
+    #: touchdown (0: never; docs/controller.md, "Safe stop")
+    safe_stop_after_failures: int
     lockstep_deadline_s: float  #: +inf when the file says ``none``
 
 

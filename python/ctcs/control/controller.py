@@ -33,7 +33,9 @@ from typing import Any
 
 import numpy as np
 
+from ctcs import _core
 from ctcs.control.config import ControllerConfig, default_controller_config
+from ctcs.control.reference import make_reference
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +64,8 @@ class ControllerStats:
     deadline_misses: int
     failures: int
     cold_retries: int            #: solves whose warm start failed and that were run again cold
+    #: controller time [s] at which a safe stop put the robot on four feet (None: it did not)
+    safe_stop_s: float | None
     replans_skipped: int         #: real-time only: replan times that found the worker busy
     replans_dropped: int         #: replans dropped on request (``step(..., replan=False)``)
     #: wall-clock time of each solve [s], the latest ones (at most ``SOLVE_HISTORY``)
@@ -110,6 +114,10 @@ class Controller:
         self._accepted: Any | None = None  # copy of the MPC's current plan after the last solve
         self._first_solved = False         # a first solve ran (prime, or step's synchronous one)
         self._worker_error: BaseException | None = None
+        self._failures_in_row = 0                # MPC solves in a row that failed (not at a deadline)
+        self._safe_stop_due_s: float | None = None  # a safe stop waits for this touchdown [s]
+        self._safe_stop_s: float | None = None      # when the stand reference took over [s]
+        self.reference = reference
         self.set_reference(reference)
         if mode == "realtime":
             self._worker = threading.Thread(target=self._work, name="ctcs-mpc", daemon=True)
@@ -123,6 +131,8 @@ class Controller:
                 raise ControllerError("set_reference: a solve is running; call between replans")
             self.mpc.set_reference(reference)
         self.tracker.set_reference(reference)
+        self.reference = reference
+        self._failures_in_row = 0
         self._next_replan = -math.inf  # replan at the next step
 
     def prime(self, t_s: float, q: np.ndarray, v: np.ndarray) -> None:
@@ -164,6 +174,8 @@ class Controller:
         if self._worker_error is not None:
             raise RuntimeError("MPC worker failed") from self._worker_error
         self._steps += 1
+        if self._safe_stop_due_s is not None and t_s >= self._safe_stop_due_s - 1e-9:
+            self._try_safe_stop(t_s, q)
         if t_s >= self._next_replan - 1e-9:
             period = self.config.loop.replan_period_s
             # On the 10 Hz grid from the first replan; after a gap, restart the grid at t_s.
@@ -201,6 +213,7 @@ class Controller:
             return ControllerStats(
                 steps=self._steps, replans=self._replans, solves=solves_done,
                 deadline_misses=misses, failures=failures, cold_retries=retries,
+                safe_stop_s=self._safe_stop_s,
                 replans_skipped=self._skipped, replans_dropped=self._dropped,
                 solve_times_s=tail(self._times), solve_cpu_times_s=tail(self._cpu),
                 iterations=tail(self._iters), last_plan_status=self._last_status)
@@ -265,6 +278,45 @@ class Controller:
             log.warning("MPC solve at t=%.3f s: %s (Ipopt: %s; %.1f ms, %d iterations); keeping the "
                         "previous plan of t=%.3f s", t_s, plan.status, solver_status,
                         1e3 * plan.solve_time_s, plan.iterations, plan.t0_s)
+        if plan.status == "failed":
+            self._failures_in_row += 1
+        elif plan.fresh:
+            self._failures_in_row = 0
+        n = self.config.loop.safe_stop_after_failures
+        gait = self.reference.gait
+        if (n and self._failures_in_row >= n and self._safe_stop_due_s is None
+                and self._safe_stop_s is None and gait.kind == _core.mpc.GaitKind.TROT):
+            # Stand when the swinging pair lands: the next half-period boundary.
+            half = 0.5 * gait.period_s
+            self._safe_stop_due_s = gait.t0_s + (math.floor((t_s - gait.t0_s) / half + 1e-9) + 1) * half
+            log.warning("MPC failed %d time(s) in a row while trotting: the robot stands at the "
+                        "next touchdown, t=%.3f s (safe stop)", self._failures_in_row,
+                        self._safe_stop_due_s)
+
+    def _try_safe_stop(self, t_s: float, q: np.ndarray) -> None:
+        """Replace the trot by a four-foot stand where the robot is: the measured q, the tool
+        held at p_e^d(t_s) with the task's wrench, the support (if any) held sticking inside
+        ``mpc.support_friction_margin`` · μ_k (the least friction it offers). Real time: waits
+        for a running solve to finish (retried at the next tick)."""
+        with self._lock:
+            if self._busy or self._request is not None:
+                return
+        ref = self.reference
+        sc = ref.support
+        kw: dict[str, Any] = {}
+        if sc.mode != _core.mpc.SupportMode.NONE:
+            kw = dict(support="sticking", support_frame=sc.frame, support_normal=np.asarray(sc.normal),
+                      support_point_m=(None if not np.all(np.isfinite(sc.point_m))
+                                       else np.asarray(sc.point_m)),
+                      mu_static=self.config.mpc.support_friction_margin * sc.mu_kinetic,
+                      mu_kinetic=sc.mu_kinetic)
+        stand = make_reference(q, mode="sticking", ee_wrench=np.asarray(ref.ee_wrench),
+                               ee_position_m=np.asarray(ref.ee_position_at(t_s)), t_ref_s=t_s,
+                               config=self.config, robot=self.robot, **kw)
+        self.set_reference(stand)
+        self._safe_stop_due_s = None
+        self._safe_stop_s = t_s
+        log.warning("safe stop at t=%.3f s: standing on four feet", t_s)
 
     def _solve_now(self, t_s: float, q: np.ndarray, v: np.ndarray, deadline_s: float) -> None:
         """One solve on the calling thread; its accepted plan goes to the tracker."""

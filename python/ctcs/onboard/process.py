@@ -499,7 +499,8 @@ class OnboardProcess:
             },
             "solve": {
                 "solves": st.solves, "deadline_misses": st.deadline_misses,
-                "failures": st.failures, "cold_retries": st.cold_retries, "replans_skipped": st.replans_skipped,
+                "failures": st.failures, "cold_retries": st.cold_retries, "safe_stop_s": st.safe_stop_s,
+                "replans_skipped": st.replans_skipped,
                 "last_s": float(times[-1]) if len(times) else None,
                 "mean_s": float(times.mean()) if len(times) else None,
                 "p99_s": float(np.quantile(times, 0.99)) if len(times) else None,

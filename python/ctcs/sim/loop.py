@@ -131,6 +131,7 @@ class SimResult:
     solves_over_budget: int           #: solves slower than loop.solve_deadline_s (wall clock)
     mpc_failures: int
     mpc_cold_retries: int             #: solves whose warm start failed and were run again cold
+    safe_stop_s: float | None         #: when the controller stopped the trot and stood (None: never) [s]
     replans_dropped: int
     tracker_qp_not_optimal: int
     real_time_factor: float
@@ -394,7 +395,8 @@ class ClosedLoop:
             mpc_iterations=metrics.summary(np.asarray(st.iterations, dtype=float)),
             solves=st.solves, deadline_misses=st.deadline_misses,
             solves_over_budget=int(np.count_nonzero(solve_t > budget)),
-            mpc_failures=st.failures, mpc_cold_retries=st.cold_retries, replans_dropped=st.replans_dropped,
+            mpc_failures=st.failures, mpc_cold_retries=st.cold_retries, safe_stop_s=st.safe_stop_s,
+            replans_dropped=st.replans_dropped,
             tracker_qp_not_optimal=qp_bad,
             real_time_factor=sim_t / wall if wall > 0 else math.inf, wall_time_s=wall,
             trace=tr if keep_trace else None,
