@@ -480,8 +480,9 @@ class OnboardProcess:
     def _tracking_errors(self, q: np.ndarray, cmd: Any, t_s: float) -> dict[str, Any]:
         """Tracking errors of estimate q at controller time t_s [s] against the reference at
         t_s: the base and the end-effector target move at the task's base velocity from the
-        reference's t_ref_s (walking; still in sticking tasks)."""
-        ref = self._reference
+        reference's t_ref_s (walking; still in sticking tasks). The reference is the one in
+        force: after a safe stop, the stand (docs/controller.md)."""
+        ref = self._controller.reference
         q_ref = np.asarray(ref.q_ref)
         ee = self.robot.frame_position(q, "ee")
         joints_err = (q[7:] - q_ref[7:])
