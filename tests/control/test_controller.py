@@ -82,6 +82,9 @@ def test_failed_solves_while_trotting_make_the_robot_stand_at_the_next_touchdown
     np.testing.assert_allclose(np.asarray(stand.ee_wrench), np.asarray(ref.ee_wrench))
     np.testing.assert_allclose(np.asarray(stand.ee_position_m), np.asarray(ref.ee_position_at(half)), atol=1e-12)
     np.testing.assert_allclose(np.asarray(stand.q_ref), q_balanced, atol=1e-12)
+    # A new task re-arms the stop.
+    ctrl.set_reference(ref)
+    assert ctrl.stats.safe_stop_s is None and ctrl.reference is ref
 
 
 def test_realtime_worker_hands_over_plans_and_counts_misses(robot, cfg):

@@ -8,9 +8,10 @@ need, say, the same pitch acceleration in both (walking/3/50's selection: +3 rad
 and −0.5 m/s² in z in both phases, at their bounds), which no trot realises.
 
 :func:`trot_balance` solves the two phases' T1 LPs (SPEC §5, as assembled by the C++
-evaluator) as one LP with the 6 coupling rows a₀ − (−a₁) = 0, with the project's LP kernel,
+evaluator) as one LP with the 6 coupling rows a₀ + a₁ = 0, with the project's LP kernel,
 minimising ‖a_b‖₁ so that the returned acceleration is the least sway that balances them.
-It is a diagnostic: selection (SPEC §6) does not use it (docs/formulation.md).
+``ctcs sim`` reports it for the configuration it tracks; selection uses it only when asked
+(``ctcs.trot_balance``, ``--trot-balance``: docs/formulation.md), since SPEC §6 does not.
 """
 
 from __future__ import annotations

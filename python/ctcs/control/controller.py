@@ -64,7 +64,8 @@ class ControllerStats:
     deadline_misses: int
     failures: int
     cold_retries: int            #: solves whose warm start failed and that were run again cold
-    #: controller time [s] at which a safe stop put the robot on four feet (None: it did not)
+    #: controller time [s] at which a safe stop put the robot on four feet under the current
+    #: reference (None: it did not; a new reference re-arms the stop)
     safe_stop_s: float | None
     replans_skipped: int         #: real-time only: replan times that found the worker busy
     replans_dropped: int         #: replans dropped on request (``step(..., replan=False)``)
@@ -133,6 +134,8 @@ class Controller:
         self.tracker.set_reference(reference)
         self.reference = reference
         self._failures_in_row = 0
+        self._safe_stop_due_s = None   # a new task cancels a pending stop and re-arms it
+        self._safe_stop_s = None
         self._next_replan = -math.inf  # replan at the next step
 
     def prime(self, t_s: float, q: np.ndarray, v: np.ndarray) -> None:
