@@ -8,8 +8,9 @@ For every condition ``paper/<mode>/<direction>/<magnitude>`` this runs what ``ct
 (the ``SimConfig`` defaults: CTCS selection with 200 candidates per surface, seed 0, the
 downward load hung as a mass) for ``--duration`` simulated seconds (default 4) and records
 the surface, whether and when the robot fell, the EE position RMSE [mm], the share of ticks
-with the plate on its support, the wrist's force-magnitude RMSE [N], the MPC failures and (walking) whether the selection's
-trot phases balance over a cycle (``ctcs.capability.trot``).
+with the plate on its support, the wrist's force-magnitude RMSE [N], the MPC failures, when a
+safe stop stood the robot up, and (walking) whether the selection's trot phases balance over a
+cycle (``ctcs.capability.trot``).
 
 A condition is *held* when the robot did not fall, the EE RMSE is below ``HELD_EE_RMSE_MM``
 and the plate touched its support in at least ``HELD_CONTACT_SHARE`` of the ticks. Printed
@@ -117,6 +118,7 @@ def _summary(rows: list[dict], mode: str) -> dict:
                                      for k in sorted({r["magnitude_N"] for r in ran})},
             "ee_rmse_mm_median_not_fallen": statistics.median(standing) if standing else None,
             "fallen": sorted(r["name"] for r in ran if r["fell"]),
+            "safe_stops": sum(r["safe_stop_s"] is not None for r in ran),
             # walking: the falls among the selections whose trot phases balance over a cycle
             # (ctcs.capability.trot) and among those whose phases do not
             "fell_of_trot_balanced": _ratio(ran, True), "fell_of_trot_unbalanced": _ratio(ran, False)}
@@ -129,6 +131,8 @@ def _ratio(ran: list[dict], balanced: bool) -> list[int] | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from ctcs.cli.args import add_trot_balance_arg
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES))
     ap.add_argument("--directions", nargs="+", type=int, default=list(range(14)))
@@ -137,8 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=4.0, help="simulated seconds per run")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
-    ap.add_argument("--trot-balance", action=argparse.BooleanOptionalAction, default=None,
-                    help="select with the trot-balance rule (default: configs/ctcs.yaml)")
+    add_trot_balance_arg(ap)
     ap.add_argument("--out", help="one JSON line per condition")
     ap.add_argument("--json", action="store_true", help="print one JSON document")
     a = ap.parse_args(argv)
@@ -175,7 +178,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{m}: {s['ran']} of {s['conditions']} conditions ran ({s['no_certified_selection']} "
                   f"without a certified selection); fell {s['fell']}, held {s['held']}; falls by "
                   f"magnitude {s['falls_by_magnitude_N']}; EE RMSE median "
-                  f"{s['ee_rmse_mm_median_not_fallen']:.2f} mm (runs that did not fall)"
+                  f"{s['ee_rmse_mm_median_not_fallen']:.2f} mm (runs that did not fall); "
+                  f"{s['safe_stops']} safe stops"
                   + ("" if s["fell_of_trot_balanced"] is None else
                      f"; fell {s['fell_of_trot_balanced'][0]} of {s['fell_of_trot_balanced'][1]} whose trot "
                      f"phases balance, {s['fell_of_trot_unbalanced'][0]} of "

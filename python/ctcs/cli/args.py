@@ -24,7 +24,7 @@ def add_trot_balance_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trot-balance", action=argparse.BooleanOptionalAction, default=None,
                    help="walking: select the best candidate whose two trot phases balance over "
                    "a gait cycle (base accelerations a0 + a1 = 0; docs/formulation.md) "
-                   "(default: configs/ctcs.yaml ctcs.trot_balance, off)")
+                   "(default: configs/ctcs.yaml ctcs.trot_balance)")
 
 
 def task_from_args(args: argparse.Namespace):

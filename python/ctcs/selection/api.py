@@ -30,7 +30,7 @@ def select(task: TaskSpec, scene: Scene | str | None = None, method: str = "ctcs
     candidates_per_surface: N per surface (default: configs/ctcs.yaml);
     seed: candidate sampling seed; candidates: reuse a candidate set (then N and seed are
     ignored); trot_balance: walking, take the best candidate whose two trot phases balance
-    over a gait cycle (:mod:`ctcs.capability.trot`; None: configs ``ctcs.trot_balance``, off).
+    over a gait cycle (:mod:`ctcs.capability.trot`; None: configs ``ctcs.trot_balance``).
     Returns a :class:`SelectionResult`; an uncertifiable task is a status, not an
     exception. Bad input raises TaskError / ValueError before any work."""
     if not isinstance(task, TaskSpec):
