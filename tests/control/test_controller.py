@@ -87,6 +87,26 @@ def test_failed_solves_while_trotting_make_the_robot_stand_at_the_next_touchdown
     assert ctrl.stats.safe_stop_s is None and ctrl.reference is ref
 
 
+def test_safe_stop_in_real_time(robot, cfg, q_balanced):
+    """Real time: the failures of the worker's solves are counted, and the control thread puts
+    the stand in force at the touchdown tick (a solve running then would defer it by a tick)."""
+    mpc = dataclasses.replace(cfg.mpc, ipopt=dataclasses.replace(cfg.mpc.ipopt, max_iter=1))
+    config = dataclasses.replace(cfg, mpc=mpc)
+    ref = make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0, 0])
+    dt = cfg.loop.control_period_s
+    half = 0.5 * cfg.gait.trot_period_s
+    v0 = np.zeros(robot.nv)
+    with Controller(ref, mode="realtime", config=config) as ctrl:
+        ctrl.step(0.0, q_balanced, v0)              # the first solve, on this thread: it fails
+        for k in range(1, int(round(half / dt))):   # the trot goes on until the touchdown
+            ctrl.step(k * dt, q_balanced, v0)
+            assert ctrl.wait_idle(10.0)
+        assert ctrl.stats.safe_stop_s is None and ctrl.reference is ref
+        cmd = ctrl.step(half, q_balanced, v0)
+        assert ctrl.stats.safe_stop_s == pytest.approx(half) and list(cmd.stance) == [True] * 4
+        assert ctrl.reference.gait.kind.name == "STAND"
+
+
 def test_realtime_worker_hands_over_plans_and_counts_misses(robot, cfg):
     q0 = robot.nominal_stand
     ref = make_reference(q0)
