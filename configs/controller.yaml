@@ -14,6 +14,7 @@ loop:
   control_period_s: 0.002       # tracking layer 500 Hz
   solve_deadline_s: 0.08        # real-time mode: wall-clock budget of one solve
   safe_stop_after_failures: 1   # trotting: after this many MPC failures in a row, stand at the next touchdown (0: never)
+  safe_stop_after_missed_deadlines: 3  # trotting: after this many solves in a row ended at their deadline without a plan (real time), the same (0: never)
   lockstep_deadline: none       # lockstep mode: no wall-clock deadline (deterministic)
 
 gait:

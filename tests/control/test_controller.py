@@ -107,6 +107,33 @@ def test_safe_stop_in_real_time(robot, cfg, q_balanced):
         assert ctrl.reference.gait.kind.name == "STAND"
 
 
+def test_missed_deadlines_while_trotting_also_stop_the_walk(robot, cfg, q_balanced):
+    """Real time, a deadline no solve meets: after loop.safe_stop_after_missed_deadlines solves
+    in a row without a plan, the robot stands at the next touchdown; one miss does not stop it."""
+    n = cfg.loop.safe_stop_after_missed_deadlines
+    assert n >= 2
+    tight = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, solve_deadline_s=1e-6))
+    ref = make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0, 0])
+    period, dt = cfg.loop.replan_period_s, cfg.loop.control_period_s
+    half = 0.5 * cfg.gait.trot_period_s
+    v0 = np.zeros(robot.nv)
+    with Controller(ref, mode="realtime", config=tight) as ctrl:
+        ctrl.step(0.0, q_balanced, v0)  # the first plan has no deadline
+        t = 0.0
+        for k in range(1, n + 1):        # n misses at 0.1, 0.2, ... s
+            t = k * period
+            ctrl.step(t, q_balanced, v0)
+            assert ctrl.wait_idle(10.0)
+            if k < n:
+                ctrl.step(t + dt, q_balanced, v0)
+                assert ctrl._safe_stop_due_s is None
+        assert ctrl.stats.deadline_misses == n
+        touchdown = (math.floor(t / half + 1e-9) + 1) * half
+        ctrl.step(touchdown, q_balanced, v0)
+        assert ctrl.stats.safe_stop_s == pytest.approx(touchdown)
+        assert ctrl.reference.gait.kind.name == "STAND"
+
+
 def test_realtime_worker_hands_over_plans_and_counts_misses(robot, cfg):
     q0 = robot.nominal_stand
     ref = make_reference(q0)

@@ -84,6 +84,9 @@ class LoopConfig:
     #: while trotting, this many MPC failures in a row make the robot stand at the next
     #: touchdown (0: never; docs/controller.md, "Safe stop")
     safe_stop_after_failures: int
+    #: while trotting, this many solves in a row stopped at their deadline without a plan do
+    #: the same (real time; 0: never)
+    safe_stop_after_missed_deadlines: int
     lockstep_deadline_s: float  #: +inf when the file says ``none``
 
 

@@ -116,6 +116,7 @@ class Controller:
         self._first_solved = False         # a first solve ran (prime, or step's synchronous one)
         self._worker_error: BaseException | None = None
         self._failures_in_row = 0                # MPC solves in a row that failed (not at a deadline)
+        self._misses_in_row = 0                  # ... that stopped at their deadline without a plan
         self._safe_stop_due_s: float | None = None  # a safe stop waits for this touchdown [s]
         self._safe_stop_s: float | None = None      # when the stand reference took over [s]
         self.reference = reference
@@ -133,7 +134,7 @@ class Controller:
             self.mpc.set_reference(reference)
         self.tracker.set_reference(reference)
         self.reference = reference
-        self._failures_in_row = 0
+        self._failures_in_row = self._misses_in_row = 0
         self._safe_stop_due_s = None   # a new task cancels a pending stop and re-arms it
         self._safe_stop_s = None
         self._next_replan = -math.inf  # replan at the next step
@@ -283,18 +284,23 @@ class Controller:
                         1e3 * plan.solve_time_s, plan.iterations, plan.t0_s)
         if plan.status == "failed":
             self._failures_in_row += 1
+        elif plan.status == "deadline_missed":
+            self._misses_in_row += 1
         elif plan.fresh:
-            self._failures_in_row = 0
-        n = self.config.loop.safe_stop_after_failures
+            self._failures_in_row = self._misses_in_row = 0
+        loop = self.config.loop
+        due = ((loop.safe_stop_after_failures and self._failures_in_row >= loop.safe_stop_after_failures)
+               or (loop.safe_stop_after_missed_deadlines
+                   and self._misses_in_row >= loop.safe_stop_after_missed_deadlines))
         gait = self.reference.gait
-        if (n and self._failures_in_row >= n and self._safe_stop_due_s is None
-                and self._safe_stop_s is None and gait.kind == _core.mpc.GaitKind.TROT):
+        if (due and self._safe_stop_due_s is None and self._safe_stop_s is None
+                and gait.kind == _core.mpc.GaitKind.TROT):
             # Stand when the swinging pair lands: the next half-period boundary.
             half = 0.5 * gait.period_s
             self._safe_stop_due_s = gait.t0_s + (math.floor((t_s - gait.t0_s) / half + 1e-9) + 1) * half
-            log.warning("MPC failed %d time(s) in a row while trotting: the robot stands at the "
-                        "next touchdown, t=%.3f s (safe stop)", self._failures_in_row,
-                        self._safe_stop_due_s)
+            log.warning("MPC without a plan while trotting (%d failure(s), %d missed deadline(s) in "
+                        "a row): the robot stands at the next touchdown, t=%.3f s (safe stop)",
+                        self._failures_in_row, self._misses_in_row, self._safe_stop_due_s)
 
     def _try_safe_stop(self, t_s: float, q: np.ndarray) -> None:
         """Replace the trot by a four-foot stand where the robot is: the measured q, the tool
