@@ -21,3 +21,21 @@ def core_model(robot):
 @pytest.fixture()
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261212)
+
+
+@pytest.fixture(scope="session")
+def cli_json():
+    """Run ``ctcs <argv> --json`` in this process (exit code 0 expected) → its JSON document."""
+    import contextlib
+    import io
+    import json
+
+    from ctcs.cli.main import main
+
+    def run(*argv: str) -> dict:
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            assert main([*argv, "--json"]) == 0
+        return json.loads(buf.getvalue())
+
+    return run

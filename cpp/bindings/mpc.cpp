@@ -51,7 +51,10 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("period_s", &GaitSchedule::period_s)
       .def_readwrite("t0_s", &GaitSchedule::t0_s)
       .def("stance", [](const GaitSchedule& g, double t) { return g.stance(t); }, py::arg("t_s"),
-           "Stance flags (FL, FR, RL, RR) at time t_s [s]");
+           "Stance flags (FL, FR, RL, RR) at time t_s [s]")
+      .def("half_start", &GaitSchedule::half_start, py::arg("t_s"),
+           "Start [s] of the half period (one diagonal's stance) that contains t_s [s]; t_s itself "
+           "when standing");
 
   py::enum_<SupportMode>(mm, "SupportMode")
       .value("NONE", SupportMode::kNone)

@@ -9,9 +9,6 @@ reported reserves with SPEC §5's formula; ξ the minimum over phases; J only wh
 
 from __future__ import annotations
 
-import contextlib
-import io
-import json
 import math
 
 import numpy as np
@@ -28,16 +25,9 @@ PRESET = "paper/sticking/2/50"
 SAMPLE = 27
 
 
-def _evaluate_json(*argv: str) -> dict:
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        assert main(["evaluate", *argv, "--json"]) == 0
-    return json.loads(buf.getvalue())
-
-
 @pytest.fixture(scope="module")
-def doc() -> dict:
-    return _evaluate_json("--preset", PRESET, "--sample", str(SAMPLE))
+def doc(cli_json) -> dict:
+    return cli_json("evaluate", "--preset", PRESET, "--sample", str(SAMPLE))
 
 
 def _rho(reserves: dict[str, float], prefix: str, axes: int) -> float:
@@ -106,10 +96,10 @@ def _same(a, b) -> bool:
     return a == b
 
 
-def test_the_sample_is_reproducible(doc):
+def test_the_sample_is_reproducible(doc, cli_json):
     """Same seed → the same candidates, statuses and (to rounding: the two worker threads
     warm-start the LPs in a different order from run to run) the same numbers."""
-    again = _evaluate_json("--preset", PRESET, "--sample", str(SAMPLE))
+    again = cli_json("evaluate", "--preset", PRESET, "--sample", str(SAMPLE))
     assert _same(again["candidates"], doc["candidates"])
 
 
@@ -119,7 +109,7 @@ def test_bad_sample_is_a_one_line_error(capsys):
     assert len(err.splitlines()) == 1 and "exactly one of --candidates" in err
 
 
-def test_given_candidates_are_checked_before_they_are_evaluated(tmp_path):
+def test_given_candidates_are_checked_before_they_are_evaluated(tmp_path, cli_json):
     """--candidates FILE.npz: a configuration that is not a candidate (here off the plane by
     1 cm, or with its tool moved off p_e^d) is reported as such, not certified and with no
     LP evaluated; the others get exactly what the evaluator gives them."""
@@ -136,7 +126,7 @@ def test_given_candidates_are_checked_before_they_are_evaluated(tmp_path):
     path = tmp_path / "given.npz"
     np.savez(path, surface_names=np.array(cands.surface_names), surface_index=sidx, q=q)
 
-    doc = _evaluate_json("--preset", PRESET, "--candidates", str(path))
+    doc = cli_json("evaluate", "--preset", PRESET, "--candidates", str(path))
     n = len(cands)
     assert doc["count"] == n + 2 and doc["not_candidates"] == 2
     assert [c["candidate_status"] for c in doc["candidates"][n:]] == ["c1_plane", "arm_ik"]

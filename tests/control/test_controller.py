@@ -128,7 +128,7 @@ def test_missed_deadlines_while_trotting_also_stop_the_walk(robot, cfg, q_balanc
                 ctrl.step(t + dt, q_balanced, v0)
                 assert ctrl._safe_stop_due_s is None
         assert ctrl.stats.deadline_misses == n
-        touchdown = (math.floor(t / half + 1e-9) + 1) * half
+        touchdown = ref.gait.half_start(t) + half
         ctrl.step(touchdown, q_balanced, v0)
         assert ctrl.stats.safe_stop_s == pytest.approx(touchdown)
         assert ctrl.reference.gait.kind.name == "STAND"

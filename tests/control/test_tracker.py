@@ -240,29 +240,46 @@ def test_torque_limits_hold_when_binding(robot, make_mpc, make_tracker, cfg):
     _check_qp(robot, trk, cmd, q, np.zeros(robot.nv), settings)
 
 
-def test_swing_trajectory_lifts_and_lands(robot, q_balanced, make_mpc, make_tracker, cfg):
-    """Trot swing: starts at the lift-off point, rises by swing_height_m, lands on the ground
-    with zero velocity after half a period, horizontal step within step_length_max_m."""
-    ref = make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0, 0])
+def _trotting_tracker(robot, q, make_mpc, make_tracker, gait_t0_s: float = 0.0):
+    """A tracker on a 0.1 m/s trot reference from q (its gait starting at gait_t0_s [s]) with
+    one plan, after its first update at t = 0 → (tracker, that command)."""
+    from ctcs import _core
+
+    ref = make_reference(q, mode="walking", base_velocity_mps=[0.1, 0, 0])
+    g = ref.gait
+    ref.gait = _core.mpc.GaitSchedule(g.kind, g.period_s, gait_t0_s)
     v0 = np.zeros(robot.nv)
     v0[0] = 0.1
-    plan = _plan(make_mpc, ref, q_balanced, v0)
+    plan = _plan(make_mpc, ref, q, v0)
     trk = make_tracker()
     trk.set_reference(ref)
     trk.set_plan(plan)
-    cmd = trk.update(0.0, q_balanced, v0)
-    assert list(cmd.stance) == [True, False, False, True]  # FL+RR first
-    half = 0.5 * cfg.gait.trot_period_s
-    fr = 1
-    p0 = robot.frame_position(q_balanced, "FR_foot")
-    p, vel, _ = trk.swing_foot_target(fr, 0.0)
+    return trk, trk.update(0.0, q, v0)
+
+
+def _check_swing(trk, robot, cfg, foot: int, p0: np.ndarray, duration_s: float):
+    """Swing of ``foot`` from t = 0: starts at p0 at rest, its apex swing_height_m above the
+    mean of lift-off and ground at half its duration, lands on the ground at rest at
+    duration_s [s] → the landing point."""
+    p, vel, _ = trk.swing_foot_target(foot, 0.0)
     np.testing.assert_allclose(p, p0, atol=1e-12)
     np.testing.assert_allclose(vel, 0.0, atol=1e-12)
-    apex, _, _ = trk.swing_foot_target(fr, 0.5 * half)
+    apex, _, _ = trk.swing_foot_target(foot, 0.5 * duration_s)
     assert apex[2] == pytest.approx(0.5 * (p0[2] + robot.description.foot_radius_m) + cfg.gait.swing_height_m, abs=1e-9)
-    end, vend, aend = trk.swing_foot_target(fr, half - 1e-9)
+    end, vend, _ = trk.swing_foot_target(foot, duration_s - 1e-9)
     assert end[2] == pytest.approx(robot.description.foot_radius_m, abs=1e-6)
     np.testing.assert_allclose(vend, 0.0, atol=1e-5)
+    return end
+
+
+def test_swing_trajectory_lifts_and_lands(robot, q_balanced, make_mpc, make_tracker, cfg):
+    """Trot swing: starts at the lift-off point, rises by swing_height_m, lands on the ground
+    with zero velocity after half a period, horizontal step within step_length_max_m."""
+    trk, cmd = _trotting_tracker(robot, q_balanced, make_mpc, make_tracker)
+    assert list(cmd.stance) == [True, False, False, True]  # FL+RR first
+    half = 0.5 * cfg.gait.trot_period_s
+    p0 = robot.frame_position(q_balanced, "FR_foot")
+    end = _check_swing(trk, robot, cfg, 1, p0, half)
     step = np.linalg.norm((end - p0)[:2])
     assert 0.0 < step <= cfg.gait.step_length_max_m + 1e-12
     assert end[0] > p0[0]  # steps forward, with the walk
@@ -276,31 +293,10 @@ def test_swing_begun_part_way_into_its_phase_starts_where_the_foot_is(robot, q_b
     or a trot started mid-phase): the swing starts at the foot, now, at rest, and still lands
     at the scheduled touchdown with zero velocity, instead of jumping to where a swing begun
     on schedule would be."""
-    from ctcs import _core
-
     half = 0.5 * cfg.gait.trot_period_s
     late = 0.4 * half  # [s] into the FR+RL swing when the reference arrives
-    ref = make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0, 0])
-    g = ref.gait
-    ref.gait = _core.mpc.GaitSchedule(g.kind, g.period_s, -late)
-    v0 = np.zeros(robot.nv)
-    v0[0] = 0.1
-    plan = _plan(make_mpc, ref, q_balanced, v0)
-    trk = make_tracker()
-    trk.set_reference(ref)
-    trk.set_plan(plan)
-    trk.update(0.0, q_balanced, v0)
-    fr = 1
-    p0 = robot.frame_position(q_balanced, "FR_foot")
-    p, vel, _ = trk.swing_foot_target(fr, 0.0)
-    np.testing.assert_allclose(p, p0, atol=1e-12)
-    np.testing.assert_allclose(vel, 0.0, atol=1e-12)
-    remaining = half - late
-    apex, _, _ = trk.swing_foot_target(fr, 0.5 * remaining)
-    assert apex[2] == pytest.approx(0.5 * (p0[2] + robot.description.foot_radius_m) + cfg.gait.swing_height_m, abs=1e-9)
-    end, vend, _ = trk.swing_foot_target(fr, remaining - 1e-9)
-    assert end[2] == pytest.approx(robot.description.foot_radius_m, abs=1e-6)
-    np.testing.assert_allclose(vend, 0.0, atol=1e-5)
+    trk, _ = _trotting_tracker(robot, q_balanced, make_mpc, make_tracker, gait_t0_s=-late)
+    _check_swing(trk, robot, cfg, 1, robot.frame_position(q_balanced, "FR_foot"), half - late)
 
 
 def test_contact_schedule(cfg):

@@ -59,25 +59,12 @@ def test_the_config_key_is_a_boolean(tmp_path):
         load_config(p)
 
 
-def _select_json(*argv: str) -> dict:
-    import contextlib
-    import io
-    import json
-
-    from ctcs.cli.main import main
-
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        assert main(["select", *argv, "--json"]) == 0
-    return json.loads(buf.getvalue())
-
-
-def test_ctcs_select_takes_the_rule_from_the_command_line():
+def test_ctcs_select_takes_the_rule_from_the_command_line(cli_json):
     args = ("--preset", "paper/walking/8/60", "--method", "exhaustive",
             "--candidates-per-surface", str(PER_SURFACE))
-    on = _select_json(*args, "--trot-balance")
-    off = _select_json(*args, "--no-trot-balance")
-    default = _select_json(*args)
+    on = cli_json("select", *args, "--trot-balance")
+    off = cli_json("select", *args, "--no-trot-balance")
+    default = cli_json("select", *args)
     assert on["counts"]["trot_balance_checks"] >= 2 and "trot_balance" in on["timings_s"]
     assert "trot_balance_checks" not in off["counts"] and "trot_balance_checks" not in default["counts"]
     assert on["objective"] < off["objective"] == default["objective"]

@@ -295,9 +295,8 @@ class Controller:
         gait = self.reference.gait
         if (due and self._safe_stop_due_s is None and self._safe_stop_s is None
                 and gait.kind == _core.mpc.GaitKind.TROT):
-            # Stand when the swinging pair lands: the next half-period boundary.
-            half = 0.5 * gait.period_s
-            self._safe_stop_due_s = gait.t0_s + (math.floor((t_s - gait.t0_s) / half + 1e-9) + 1) * half
+            # Stand when the swinging pair lands: the end of the current half period.
+            self._safe_stop_due_s = gait.half_start(t_s) + 0.5 * gait.period_s
             log.warning("MPC without a plan while trotting (%d failure(s), %d missed deadline(s) in "
                         "a row): the robot stands at the next touchdown, t=%.3f s (safe stop)",
                         self._failures_in_row, self._misses_in_row, self._safe_stop_due_s)

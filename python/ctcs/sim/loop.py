@@ -196,7 +196,7 @@ class ClosedLoop:
         #: walking: whether the start candidate's trot phases balance over a cycle (else None)
         self.trot_balanced: bool | None = None
         if task.walking:
-            si = [s.name for s in self.scene.surfaces].index(self.surface.name)
+            si = self.scene.names.index(self.surface.name)
             bal = trot_balance(ExactEvaluator(self.robot, self.scene), task, q0, si)
             self.trot_balanced = bal.feasible
             if not bal.feasible:
