@@ -67,4 +67,7 @@ def test_ctcs_select_takes_the_rule_from_the_command_line(cli_json):
     default = cli_json("select", *args)
     assert on["counts"]["trot_balance_checks"] >= 2 and "trot_balance" in on["timings_s"]
     assert "trot_balance_checks" not in off["counts"] and "trot_balance_checks" not in default["counts"]
-    assert on["objective"] < off["objective"] == default["objective"]
+    # the same selection without the rule (exact values agree to ~1e-13: two evaluation threads)
+    assert off["candidate"]["index"] == default["candidate"]["index"]
+    assert off["objective"] == pytest.approx(default["objective"], rel=1e-12)
+    assert on["objective"] < off["objective"]
