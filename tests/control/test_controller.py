@@ -302,6 +302,10 @@ def test_reference_from_task_and_bad_references(robot):
     assert stick.support.mu_static == pytest.approx(margin * wall.mu_static, rel=1e-15)
     with pytest.raises(ReferenceError, match="support_normal"):
         make_reference(robot.nominal_stand, support="sticking")
+    with pytest.raises(ReferenceError, match="mu_static: required"):
+        make_reference(robot.nominal_stand, support="sticking", **dict(WALL, mu_static=None))
+    with pytest.raises(ReferenceError, match="mu_kinetic: required"):
+        make_reference(robot.nominal_stand, support="sliding", **dict(WALL, mu_kinetic=None))
     with pytest.raises(ReferenceError, match="unknown frame 'plate_back'"):
         make_reference(robot.nominal_stand, support="sticking", **dict(WALL, support_frame="plate_back"))
     with pytest.raises(ReferenceError, match="q_ref"):

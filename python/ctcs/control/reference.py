@@ -40,8 +40,8 @@ def make_reference(q_ref: np.ndarray, *, mode: str = "sticking",
                    base_velocity_mps: np.ndarray | None = None,
                    support: str = "none", support_frame: str = "plate_face",
                    support_normal: np.ndarray | None = None,
-                   support_point_m: np.ndarray | None = None, mu_static: float = 0.5,
-                   mu_kinetic: float = 0.3, t_ref_s: float = 0.0,
+                   support_point_m: np.ndarray | None = None, mu_static: float | None = None,
+                   mu_kinetic: float | None = None, t_ref_s: float = 0.0,
                    config: ControllerConfig | None = None, robot: Any | None = None):
     """A validated ``ctcs._core.mpc.Reference``.
 
@@ -52,7 +52,8 @@ def make_reference(q_ref: np.ndarray, *, mode: str = "sticking",
     support: "none", "sticking" or "sliding" with support_frame (plate_face / plate_edge),
     support_normal (unit, toward the robot), support_point_m (3,) [m]: a point of the surface
     plane (world; when given, the contact point is driven onto the plane, else it keeps its
-    observed distance), μ_s, μ_k.
+    observed distance), μ_s, μ_k (required with a support contact: they belong to the surface,
+    and the MPC plans a sticking contact inside μ_s as given).
     """
     from ctcs import _core
     from ctcs.model import load_robot
@@ -90,6 +91,8 @@ def make_reference(q_ref: np.ndarray, *, mode: str = "sticking",
         if not r.model.existFrame(support_frame):
             raise ReferenceError(f"support_frame: unknown frame '{support_frame}'")
         for name, mu in (("mu_static", mu_static), ("mu_kinetic", mu_kinetic)):
+            if mu is None:
+                raise ReferenceError(f"{name}: required with a support contact (the surface's friction)")
             if not (np.isfinite(mu) and mu >= 0):
                 raise ReferenceError(f"{name}: must be finite and >= 0, got {mu!r}")
         sc.frame = support_frame
