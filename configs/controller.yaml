@@ -84,6 +84,7 @@ tracker:
   # acceleration left to the dynamics (the robot leans on the surface); false: kinematic row above.
   support_normal_force_control: true
   smooth_feedforward: true      # plan accelerations/forces: linear between interval midpoints (false: hold per 50 ms interval)
+  swing_target_from_plan: true  # swing touchdown at the plan's foothold when the plan reaches it (false: the Raibert point; docs/controller.md)
   # QP weights (½ w ‖r‖²).
   w_base_acceleration: 10.0
   w_joint_acceleration: 0.01    # leg joints, low: free to realise the base task (the motor PD tracks the plan's joints)

@@ -208,6 +208,7 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("support_normal_force_control", &TrackerSettings::support_normal_force_control)
       .def_readwrite("support_normal_force_min_N", &TrackerSettings::support_normal_force_min_N)
       .def_readwrite("smooth_feedforward", &TrackerSettings::smooth_feedforward)
+      .def_readwrite("swing_target_from_plan", &TrackerSettings::swing_target_from_plan)
       .def_readwrite("w_base_acceleration", &TrackerSettings::w_base_acceleration)
       .def_readwrite("w_joint_acceleration", &TrackerSettings::w_joint_acceleration)
       .def_readwrite("w_arm_acceleration", &TrackerSettings::w_arm_acceleration)

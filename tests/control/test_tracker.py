@@ -240,9 +240,11 @@ def test_torque_limits_hold_when_binding(robot, make_mpc, make_tracker, cfg):
     _check_qp(robot, trk, cmd, q, np.zeros(robot.nv), settings)
 
 
-def _trotting_tracker(robot, q, make_mpc, make_tracker, gait_t0_s: float = 0.0):
-    """A tracker on a 0.1 m/s trot reference from q (its gait starting at gait_t0_s [s]) with
-    one plan, after its first update at t = 0 → (tracker, that command)."""
+def _trotting_tracker(robot, q, make_mpc, make_tracker, gait_t0_s: float = 0.0, plan=None,
+                      **settings):
+    """A tracker (``settings`` overriding the configured ones) on a 0.1 m/s trot reference from
+    q (its gait starting at gait_t0_s [s]) with one plan (default: solved here), after its first
+    update at t = 0 → (tracker, that command, the plan)."""
     from ctcs import _core
 
     ref = make_reference(q, mode="walking", base_velocity_mps=[0.1, 0, 0])
@@ -250,11 +252,12 @@ def _trotting_tracker(robot, q, make_mpc, make_tracker, gait_t0_s: float = 0.0):
     ref.gait = _core.mpc.GaitSchedule(g.kind, g.period_s, gait_t0_s)
     v0 = np.zeros(robot.nv)
     v0[0] = 0.1
-    plan = _plan(make_mpc, ref, q, v0)
-    trk = make_tracker()
+    if plan is None:
+        plan = _plan(make_mpc, ref, q, v0)
+    trk = make_tracker(**settings)
     trk.set_reference(ref)
     trk.set_plan(plan)
-    return trk, trk.update(0.0, q, v0)
+    return trk, trk.update(0.0, q, v0), plan
 
 
 def _check_swing(trk, robot, cfg, foot: int, p0: np.ndarray, duration_s: float):
@@ -275,7 +278,7 @@ def _check_swing(trk, robot, cfg, foot: int, p0: np.ndarray, duration_s: float):
 def test_swing_trajectory_lifts_and_lands(robot, q_balanced, make_mpc, make_tracker, cfg):
     """Trot swing: starts at the lift-off point, rises by swing_height_m, lands on the ground
     with zero velocity after half a period, horizontal step within step_length_max_m."""
-    trk, cmd = _trotting_tracker(robot, q_balanced, make_mpc, make_tracker)
+    trk, cmd, _ = _trotting_tracker(robot, q_balanced, make_mpc, make_tracker)
     assert list(cmd.stance) == [True, False, False, True]  # FL+RR first
     half = 0.5 * cfg.gait.trot_period_s
     p0 = robot.frame_position(q_balanced, "FR_foot")
@@ -287,6 +290,37 @@ def test_swing_trajectory_lifts_and_lands(robot, q_balanced, make_mpc, make_trac
         trk.swing_foot_target(0, 0.0)  # FL is in stance
 
 
+def test_swing_lands_where_the_plan_puts_the_foot(robot, q_balanced, make_mpc, make_tracker, cfg):
+    """swing_target_from_plan (the default): the FR swing lands at the plan's FR foothold at its
+    touchdown knot, so the stance that follows starts where the plan has it. Without it, or
+    with a plan that ends before the touchdown, it lands at the Raibert point under the
+    reference: p_nom + v_b^d (t_td − t_ref) + v_b^d T/4."""
+
+    assert cfg.tracker.swing_target_from_plan
+    half = 0.5 * cfg.gait.trot_period_s
+    trk, _, plan = _trotting_tracker(robot, q_balanced, make_mpc, make_tracker)
+    stance = np.asarray(plan.stance)
+    k = next(j for j in range(1, stance.shape[0]) if stance[j, 1] and not stance[j - 1, 1])
+    assert plan.t0_s + k * plan.dt_s == pytest.approx(half, abs=1e-12)
+    planned = robot.frame_position(np.asarray(plan.q)[k], "FR_foot")
+    p0 = robot.frame_position(q_balanced, "FR_foot")
+    end = _check_swing(trk, robot, cfg, 1, p0, half)
+    np.testing.assert_allclose(end[:2], planned[:2], atol=1e-6)
+
+    v_d = np.array([0.1, 0.0, 0.0])
+    raibert = p0 + v_d * half + v_d * 0.5 * half
+    off, _, _ = _trotting_tracker(robot, q_balanced, make_mpc, make_tracker, plan=plan,
+                                  swing_target_from_plan=False)
+    np.testing.assert_allclose(_check_swing(off, robot, cfg, 1, p0, half)[:2], raibert[:2], atol=1e-6)
+    assert np.linalg.norm(planned[:2] - raibert[:2]) > 1e-4  # the two targets are distinguishable
+
+    k_short = k - 1  # a plan over k − 1 intervals ends one knot before the touchdown
+    cut, _, short = _trotting_tracker(robot, q_balanced, lambda: make_mpc(horizon_knots=k_short),
+                                      make_tracker)
+    assert short.t0_s + (short.knots - 1) * short.dt_s < half
+    np.testing.assert_allclose(_check_swing(cut, robot, cfg, 1, p0, half)[:2], raibert[:2], atol=1e-6)
+
+
 def test_swing_begun_part_way_into_its_phase_starts_where_the_foot_is(robot, q_balanced, make_mpc,
                                                                       make_tracker, cfg):
     """A reference set while the schedule is part-way into a swing (a new task while trotting,
@@ -295,7 +329,7 @@ def test_swing_begun_part_way_into_its_phase_starts_where_the_foot_is(robot, q_b
     on schedule would be."""
     half = 0.5 * cfg.gait.trot_period_s
     late = 0.4 * half  # [s] into the FR+RL swing when the reference arrives
-    trk, _ = _trotting_tracker(robot, q_balanced, make_mpc, make_tracker, gait_t0_s=-late)
+    trk, _, _ = _trotting_tracker(robot, q_balanced, make_mpc, make_tracker, gait_t0_s=-late)
     _check_swing(trk, robot, cfg, 1, robot.frame_position(q_balanced, "FR_foot"), half - late)
 
 

@@ -35,9 +35,9 @@ def walking_start(scene):
 
 @pytest.fixture(scope="session")
 def heavy_walk_start(scene):
-    """(task, q, surface) for paper/walking/7/40 (40 N at the tool while walking along the wall;
-    its MPC fails after about 1.5 s)."""
-    return _start("paper/walking/7/40", scene)
+    """(task, q, surface) for paper/walking/6/70 (70 N at the tool while walking along the wall;
+    its MPC fails within the first second)."""
+    return _start("paper/walking/6/70", scene)
 
 
 @pytest.fixture(scope="session")

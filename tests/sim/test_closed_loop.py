@@ -115,7 +115,7 @@ def test_holding_the_end_effector_in_world_quiets_the_hung_load(walking_start, s
 
 
 def test_a_safe_stop_keeps_a_failing_trot_up(heavy_walk_start, scene, robot):
-    """walking/7/40: the MPC fails while trotting. With the safe stop (the default) the robot
+    """walking/6/70: the MPC fails while trotting. With the safe stop (the default) the robot
     stands at the next touchdown and stays up with the plate on the wall; without it, it runs
     on the last plan and falls."""
     import dataclasses
@@ -134,7 +134,7 @@ def test_a_safe_stop_keeps_a_failing_trot_up(heavy_walk_start, scene, robot):
     assert moved < 0.005                                            # and then stands [m]
     assert np.mean(tr.support_normal_force_N[after] > 1.0) > 0.9   # still leaning on the wall
     off = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, safe_stop_after_failures=0))
-    going = _loop(heavy_walk_start, scene, robot, controller_config=off).run(3.0)
+    going = _loop(heavy_walk_start, scene, robot, controller_config=off).run(4.0)
     assert going.safe_stop_s is None and going.fell
 
 

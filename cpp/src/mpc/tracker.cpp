@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <stdexcept>
 #include <vector>
@@ -114,6 +115,10 @@ struct Tracker::Impl {
   std::array<Vector3d, kNumFeet> p_nom;  // foot positions at q_ref (world, at t_ref)
   Plan plan;
   bool has_plan = false;
+  /// The plan's first touchdown of each foot: time [s] (NaN: none in the plan) and world
+  /// foot position [m] at that knot.
+  std::array<double, kNumFeet> plan_touchdown_t{};
+  std::array<Vector3d, kNumFeet> plan_touchdown_p;
 
   // Swing state.
   std::array<bool, kNumFeet> prev_stance{true, true, true, true};
@@ -201,9 +206,13 @@ std::tuple<Vector3d, Vector3d, Vector3d> Tracker::Impl::swing(int i, double t) c
   const double sv = std::min(std::max(sr, 0.0), 1.0);
   const Vector3d& vd = ref.base_velocity_mps;
   const Vector3d& p0 = liftoff_p[i];
-  // Touchdown: the foot's place under the moving reference at touchdown, plus half of the
-  // next stance's travel (Raibert), on the ground; horizontal step clamped.
-  Vector3d p1 = p_nom[i] + vd * (touchdown_t[i] - ref.t_ref_s) + vd * (0.5 * half);
+  // Touchdown: where the plan puts the foot at this touchdown (swing_target_from_plan, when
+  // the plan reaches it); else the foot's place under the moving reference at touchdown, plus
+  // half of the next stance's travel (Raibert). On the ground; horizontal step clamped.
+  const bool planned = s.swing_target_from_plan && has_plan &&
+                       std::abs(plan_touchdown_t[i] - touchdown_t[i]) < 0.5 * plan.dt_s;
+  Vector3d p1 = planned ? plan_touchdown_p[i]
+                        : Vector3d(p_nom[i] + vd * (touchdown_t[i] - ref.t_ref_s) + vd * (0.5 * half));
   p1.z() = s.foot_ground_height_m;
   Eigen::Vector2d step = (p1 - p0).head<2>();
   if (step.norm() > s.step_length_max_m) step *= s.step_length_max_m / step.norm();
@@ -296,6 +305,18 @@ void Tracker::set_plan(const Plan& plan) {
   require(plan.q.allFinite() && plan.v.allFinite() && plan.foot_forces.allFinite(), "Tracker.set_plan: plan has NaN");
   p.plan = plan;
   p.has_plan = true;
+  const bool stance_given = plan.stance.rows() == K && plan.stance.cols() == kNumFeet;
+  for (int i = 0; i < kNumFeet; ++i) {
+    p.plan_touchdown_t[i] = std::numeric_limits<double>::quiet_NaN();
+    if (!stance_given) continue;
+    for (int k = 1; k < K; ++k)
+      if (plan.stance(k, i) && !plan.stance(k - 1, i)) {
+        pinocchio::forwardKinematics(p.model, p.data, plan.q.row(k).transpose());
+        p.plan_touchdown_p[i] = pinocchio::updateFramePlacement(p.model, p.data, p.foot[i]).translation();
+        p.plan_touchdown_t[i] = plan.t0_s + k * plan.dt_s;
+        break;
+      }
+  }
 }
 
 const TrackingQpReport& Tracker::last_qp() const { return impl_->report; }

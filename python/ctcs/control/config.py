@@ -172,6 +172,7 @@ class TrackerConfig:
     support_gap_kp_per_s2: float
     support_normal_force_control: bool
     smooth_feedforward: bool
+    swing_target_from_plan: bool
     w_base_acceleration: float
     w_joint_acceleration: float
     w_arm_acceleration: float

@@ -221,6 +221,10 @@ struct TrackerSettings {
   /// Plan interpolation of the interval quantities (acceleration, forces, EE wrench): linear
   /// between interval midpoints (true) or zero-order hold over each interval (false).
   bool smooth_feedforward = false;
+  /// Swing touchdown target: the MPC plan's foothold at the scheduled touchdown knot, when the
+  /// plan reaches it (true), so that the stance that follows starts where the plan put it; else
+  /// (false, or a plan that ends before the touchdown) the Raibert point under the reference.
+  bool swing_target_from_plan = false;
   // QP weights (½ w ‖r‖²).
   double w_base_acceleration = kUnset;
   double w_joint_acceleration = kUnset;       ///< leg joints
