@@ -52,55 +52,93 @@ def test_lockstep_is_deterministic_and_replans_at_10_hz(robot, cfg):
     np.testing.assert_allclose(c1[-1].q_des, q0[7:], atol=2e-2)
 
 
+def _one_iteration(cfg):
+    """cfg with Ipopt limited to one iteration: every solve fails."""
+    return dataclasses.replace(cfg, mpc=dataclasses.replace(
+        cfg.mpc, ipopt=dataclasses.replace(cfg.mpc.ipopt, max_iter=1)))
+
+
+def _fail_from_now_on(ctrl, robot, cfg):
+    """Replace the controller's MPC by one whose every solve fails (its reference the same)."""
+    from ctcs import _core
+
+    mpc = _core.mpc.Mpc(str(robot.urdf_path), _one_iteration(cfg).mpc_settings(robot))
+    mpc.set_reference(ctrl.reference)
+    ctrl.mpc = mpc
+
+
+def _check_stand(stand, ref, q, t_s):
+    """The safe stop's reference: a four-foot stand at q, the tool where ref had it at t_s [s],
+    with the task's wrench."""
+    assert stand.gait.kind.name == "STAND"
+    np.testing.assert_allclose(np.asarray(stand.base_velocity_mps), 0.0)
+    np.testing.assert_allclose(np.asarray(stand.ee_wrench), np.asarray(ref.ee_wrench))
+    np.testing.assert_allclose(np.asarray(stand.ee_position_m), np.asarray(ref.ee_position_at(t_s)), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(stand.q_ref), q, atol=1e-12)
+
+
 @pytest.mark.parametrize("after", [1, 0])
 def test_failed_solves_while_trotting_make_the_robot_stand_at_the_next_touchdown(robot, cfg, q_balanced, after):
-    """Every solve fails (Ipopt limited to one iteration). With the safe stop after one
+    """The first plan is solved; every later solve fails. With the safe stop after one
     failure, the trot is replaced at the next half-period boundary by a four-foot stand at the
     measured configuration, the tool held where its reference was then, with the task's
     wrench; with 0 the trot goes on."""
-    mpc = dataclasses.replace(cfg.mpc, ipopt=dataclasses.replace(cfg.mpc.ipopt, max_iter=1))
-    config = dataclasses.replace(cfg, mpc=mpc, loop=dataclasses.replace(cfg.loop, safe_stop_after_failures=after))
+    config = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, safe_stop_after_failures=after))
     ref = make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0, 0],
                          ee_wrench=[0, 0, -10, 0, 0, 0])
     ctrl = Controller(ref, mode="lockstep", config=config)
     dt = cfg.loop.control_period_s
     half = 0.5 * cfg.gait.trot_period_s
-    stances = [list(c.stance) for c in _run(ctrl, q_balanced, np.zeros(robot.nv), 0.6, dt)]
+    v0 = np.zeros(robot.nv)
+    stances = [list(ctrl.step(0.0, q_balanced, v0).stance)]
+    assert ctrl.stats.failures == 0 and stances[0] == [True, False, False, True]
+    _fail_from_now_on(ctrl, robot, cfg)
+    stances += [list(ctrl.step(i * dt, q_balanced, v0).stance) for i in range(1, int(round(0.6 / dt)))]
     st = ctrl.stats
     assert st.failures >= 1
     if after == 0:
         assert st.safe_stop_s is None and ctrl.reference is ref
         assert stances[-1] != [True] * 4
         return
-    # The first solve (t = 0) fails; the stand takes over when FR+RL land, at t = T/2.
+    # The solve at t = 0.1 s fails; the stand takes over when FR+RL land, at t = T/2.
     assert st.safe_stop_s == pytest.approx(half)
     k = int(round(half / dt))
     assert stances[k - 1] == [True, False, False, True] and all(s == [True] * 4 for s in stances[k:])
-    stand = ctrl.reference
-    assert stand.gait.kind.name == "STAND"
-    np.testing.assert_allclose(np.asarray(stand.base_velocity_mps), 0.0)
-    np.testing.assert_allclose(np.asarray(stand.ee_wrench), np.asarray(ref.ee_wrench))
-    np.testing.assert_allclose(np.asarray(stand.ee_position_m), np.asarray(ref.ee_position_at(half)), atol=1e-12)
-    np.testing.assert_allclose(np.asarray(stand.q_ref), q_balanced, atol=1e-12)
+    _check_stand(ctrl.reference, ref, q_balanced, half)
     # A new task re-arms the stop.
     ctrl.set_reference(ref)
     assert ctrl.stats.safe_stop_s is None and ctrl.reference is ref
 
 
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_a_trot_whose_first_solve_fails_stands_before_its_first_step(robot, cfg, q_balanced, mode):
+    """The trot's very first solve fails (every solve does): no foot has lifted yet, so the
+    stand takes over at once, at that tick, instead of at the first touchdown."""
+    ref = make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0, 0],
+                         ee_wrench=[0, 0, -10, 0, 0, 0])
+    v0 = np.zeros(robot.nv)
+    with Controller(ref, mode=mode, config=_one_iteration(cfg)) as ctrl:
+        cmd = ctrl.step(0.0, q_balanced, v0)
+        assert ctrl.stats.failures == 1 and ctrl.stats.safe_stop_s == 0.0
+        assert list(cmd.stance) == [True] * 4
+        _check_stand(ctrl.reference, ref, q_balanced, 0.0)
+
+
 def test_safe_stop_in_real_time(robot, cfg, q_balanced):
     """Real time: the failures of the worker's solves are counted, and the control thread puts
     the stand in force at the touchdown tick (a solve running then would defer it by a tick)."""
-    mpc = dataclasses.replace(cfg.mpc, ipopt=dataclasses.replace(cfg.mpc.ipopt, max_iter=1))
-    config = dataclasses.replace(cfg, mpc=mpc)
     ref = make_reference(q_balanced, mode="walking", base_velocity_mps=[0.1, 0, 0])
     dt = cfg.loop.control_period_s
     half = 0.5 * cfg.gait.trot_period_s
     v0 = np.zeros(robot.nv)
-    with Controller(ref, mode="realtime", config=config) as ctrl:
-        ctrl.step(0.0, q_balanced, v0)              # the first solve, on this thread: it fails
+    with Controller(ref, mode="realtime", config=cfg) as ctrl:
+        ctrl.step(0.0, q_balanced, v0)              # the first solve, on this thread: solved
+        assert ctrl.stats.failures == 0
+        _fail_from_now_on(ctrl, robot, cfg)
         for k in range(1, int(round(half / dt))):   # the trot goes on until the touchdown
             ctrl.step(k * dt, q_balanced, v0)
             assert ctrl.wait_idle(10.0)
+        assert ctrl.stats.failures >= 1
         assert ctrl.stats.safe_stop_s is None and ctrl.reference is ref
         cmd = ctrl.step(half, q_balanced, v0)
         assert ctrl.stats.safe_stop_s == pytest.approx(half) and list(cmd.stance) == [True] * 4

@@ -119,6 +119,7 @@ class Controller:
         self._misses_in_row = 0                  # ... that stopped at their deadline without a plan
         self._safe_stop_due_s: float | None = None  # a safe stop waits for this touchdown [s]
         self._safe_stop_s: float | None = None      # when the stand reference took over [s]
+        self._ticks_on_reference = 0  # tracker updates since the reference was set (0: no foot has lifted)
         self.reference = reference
         self.set_reference(reference)
         if mode == "realtime":
@@ -137,6 +138,7 @@ class Controller:
         self._failures_in_row = self._misses_in_row = 0
         self._safe_stop_due_s = None   # a new task cancels a pending stop and re-arms it
         self._safe_stop_s = None
+        self._ticks_on_reference = 0
         self._next_replan = -math.inf  # replan at the next step
 
     def prime(self, t_s: float, q: np.ndarray, v: np.ndarray) -> None:
@@ -178,8 +180,7 @@ class Controller:
         if self._worker_error is not None:
             raise RuntimeError("MPC worker failed") from self._worker_error
         self._steps += 1
-        if self._safe_stop_due_s is not None and t_s >= self._safe_stop_due_s - 1e-9:
-            self._try_safe_stop(t_s, q)
+        self._safe_stop_if_due(t_s, q)
         if t_s >= self._next_replan - 1e-9:
             period = self.config.loop.replan_period_s
             # On the 10 Hz grid from the first replan; after a gap, restart the grid at t_s.
@@ -194,6 +195,9 @@ class Controller:
                 plan, self._pending = self._pending, None
             if plan is not None:
                 self.tracker.set_plan(plan)
+        if self._ticks_on_reference == 0:
+            self._safe_stop_if_due(t_s, q)  # the trot's first solve failed: stand before any foot lifts
+        self._ticks_on_reference += 1
         return self.tracker.update(t_s, q, v)
 
     @property
@@ -295,11 +299,19 @@ class Controller:
         gait = self.reference.gait
         if (due and self._safe_stop_due_s is None and self._safe_stop_s is None
                 and gait.kind == _core.mpc.GaitKind.TROT):
-            # Stand when the swinging pair lands: the end of the current half period.
-            self._safe_stop_due_s = gait.half_start(t_s) + 0.5 * gait.period_s
+            # Stand when the swinging pair lands: the end of the current half period; or at once
+            # when the trot has not run a tick yet (its first solve failed: all four feet are down).
+            started = self._ticks_on_reference > 0
+            self._safe_stop_due_s = gait.half_start(t_s) + 0.5 * gait.period_s if started else t_s
             log.warning("MPC without a plan while trotting (%d failure(s), %d missed deadline(s) in "
-                        "a row): the robot stands at the next touchdown, t=%.3f s (safe stop)",
-                        self._failures_in_row, self._misses_in_row, self._safe_stop_due_s)
+                        "a row): the robot stands %s, t=%.3f s (safe stop)",
+                        self._failures_in_row, self._misses_in_row,
+                        "at the next touchdown" if started else "before its first step",
+                        self._safe_stop_due_s)
+
+    def _safe_stop_if_due(self, t_s: float, q: np.ndarray) -> None:
+        if self._safe_stop_due_s is not None and t_s >= self._safe_stop_due_s - 1e-9:
+            self._try_safe_stop(t_s, q)
 
     def _try_safe_stop(self, t_s: float, q: np.ndarray) -> None:
         """Replace the trot by a four-foot stand where the robot is: the measured q, the tool
