@@ -310,6 +310,7 @@ class Controller:
                         self._safe_stop_due_s)
 
     def _safe_stop_if_due(self, t_s: float, q: np.ndarray) -> None:
+        """Put a scheduled safe stop in force once its time (t_s [s]) has come."""
         if self._safe_stop_due_s is not None and t_s >= self._safe_stop_due_s - 1e-9:
             self._try_safe_stop(t_s, q)
 
