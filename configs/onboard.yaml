@@ -43,6 +43,11 @@ controller:
   startup_timeout_s: 60.0          # wait this long for the first state before giving up
   place_timeout_s: 1.0             # twin only: wait for a placement to show in the joints
   place_tolerance_rad: 0.02        # joints within this of the selected stance = placed
+  # On the robot (no --twin) the controller does not walk to a selected stance: a task is refused
+  # (`approach_required`, the previous task stays) unless the robot already stands there within
+  # these (null: not checked; docs/protocols.md §7).
+  approach_offset_max_m: 0.10      # largest horizontal distance of a foot or the base from its place in the selected stance
+  approach_support_gap_max_m: 0.03 # distance of the plate's contact point from the selected surface's plane
   stance_force_min_N: 10.0         # foot_force above this = foot in stance (leg odometry)
   # The support plane the controller holds the plate on: observed (the plate keeps the normal
   # distance the leg odometry sees it at, its normal force is force-controlled) | scene (the

@@ -21,6 +21,16 @@ def test_shipped_config_loads():
     assert cfg.up.twin_go2_lost_command_s is None       # the twin firmware's own 50 ms
     assert cfg.up.twin_pace == "commands"
     assert cfg.go2_bridge["stale_after_s"] == pytest.approx(0.05)
+    assert cfg.controller.approach_offset_max_m > 0 and cfg.controller.approach_support_gap_max_m > 0
+
+
+def test_approach_limits_may_be_switched_off(tmp_path):
+    raw = _raw()
+    raw["controller"]["approach_offset_max_m"] = None
+    f = tmp_path / "onboard.yaml"
+    f.write_text(yaml.safe_dump(raw))
+    c = load_onboard_config(f).controller
+    assert c.approach_offset_max_m is None and c.approach_support_gap_max_m is not None
 
 
 def test_twin_watchdog_override(tmp_path):
@@ -38,6 +48,8 @@ def test_twin_watchdog_override(tmp_path):
     (("up", "twin_go2_lost_command_s"), "soon", "twin_go2_lost_command_s"),
     (("up", "twin_pace"), "sometimes", "twin_pace"),
     (("controller", "support_plane"), "ceiling", "support_plane"),
+    (("controller", "approach_offset_max_m"), -0.1, "approach_offset_max_m"),
+    (("controller", "approach_support_gap_max_m"), "near", "approach_support_gap_max_m"),
     (("controller", "arm_state"), "guessed", "arm_state"),
     (("controller", "status_period_s"), 0.5, "10 Hz"),
     (("schema",), "ctcs.onboard/9", "schema"),

@@ -89,6 +89,8 @@ class ControllerSettings:
     startup_timeout_s: float
     place_timeout_s: float
     place_tolerance_rad: float
+    approach_offset_max_m: float | None
+    approach_support_gap_max_m: float | None
     stance_force_min_N: float
     support_plane: str
     arm_state: str
@@ -236,8 +238,8 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
                                              "status_period_s"})
     c = _section(top["controller"], "controller", {
         "status_period_s", "state_timeout_s", "arm_command_period_s", "startup_timeout_s",
-        "place_timeout_s", "place_tolerance_rad", "stance_force_min_N", "support_plane",
-        "arm_state",
+        "place_timeout_s", "place_tolerance_rad", "approach_offset_max_m",
+        "approach_support_gap_max_m", "stance_force_min_N", "support_plane", "arm_state",
         "selection", "apply_timeout_s", "remote_queue_size"})
     s = _section(c["selection"], "controller.selection",
                  {"method", "candidates_per_surface", "seed", "timeout_s", "nice"})
@@ -255,6 +257,8 @@ def load_onboard_config(path: str | Path | None = None) -> OnboardConfig:
         **{k: _pos(c, k, "controller") for k in (
             "status_period_s", "state_timeout_s", "arm_command_period_s", "startup_timeout_s",
             "place_timeout_s", "place_tolerance_rad", "stance_force_min_N", "apply_timeout_s")},
+        **{k: None if c[k] is None else _pos(c, k, "controller")
+           for k in ("approach_offset_max_m", "approach_support_gap_max_m")},
         support_plane=_choice(c, "support_plane", "controller", SUPPORT_PLANES),
         arm_state=_choice(c, "arm_state", "controller", ARM_STATES),
         remote_queue_size=_int(c, "remote_queue_size", "controller", 1), selection=sel)

@@ -311,6 +311,8 @@ class OnboardProcess:
         if result.get("status") != "selected" or result.get("candidate", {}).get("q") is None:
             raise RemoteError(f"no certified selection ({result.get('status')}); "
                               "the previous task stays in force", code="not_selected")
+        if not self.twin and q_now is not None:
+            self._check_approach(q_now, result)
         try:
             ctrl, ref = self._build_controller(task, result)
         except ValueError as e:
@@ -332,6 +334,21 @@ class OnboardProcess:
                 "q": result["candidate"]["q"],
                 "objective": result["objective"], "selection_s": round(out.wall_s, 6),
                 "reselection_s": round(reselection_s, 6), "mode": self.mode}
+
+    def _check_approach(self, q_now: np.ndarray, result: dict[str, Any]) -> None:
+        """On the robot: refuse a selected stance the robot does not already stand at (this
+        controller does not walk there; RemoteError ``approach_required``)."""
+        from ctcs.onboard.approach import approach_refusal, stance_mismatch
+
+        surface = None if result.get("surface") is None else self.scene.surface(result["surface"])
+        q_sel = np.asarray(result["candidate"]["q"], dtype=float)
+        why = approach_refusal(stance_mismatch(self.robot, surface, q_now, q_sel),
+                               self.settings.approach_offset_max_m,
+                               self.settings.approach_support_gap_max_m)
+        if why is not None:
+            raise RemoteError(f"{why}: the controller does not walk to a stance; bring the robot "
+                              "there and send the task again (the previous task stays in force)",
+                              code="approach_required")
 
     def _await_switch(self, switch: _Switch) -> None:
         """Wait until the control loop took ``switch`` and confirmed it (RemoteError if not)."""
