@@ -67,3 +67,30 @@ def test_a_plate_off_its_surface_is_refused(robot, wall_stance):
     assert why is not None and "the plate is 0.050 m from the selected surface" in why
     # Ground only: no plate check.
     assert stance_mismatch(robot, None, q_now, q).support_gap_m is None
+
+
+def test_the_controller_process_refuses_a_task_away_from_where_the_robot_stands(robot):
+    """The real OnboardProcess (`ctcs controller`) without --twin (a zenoh session on a free loopback port, the
+    selection worker process): its estimate stands the robot at the scene's start, far from
+    every support, so a task's selected stance is refused with approach_required and nothing
+    is switched (the twin's placement path is the e2e stack's, tests/e2e)."""
+    import socket
+
+    from firmware_bridge.remote.messages import RemoteError
+
+    from ctcs.onboard.process import OnboardProcess
+    from ctcs.task import preset
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = OnboardProcess(load_onboard_config(), zenoh_endpoint=f"tcp/127.0.0.1:{port}")
+    try:
+        proc._q_est = robot.nominal_stand.copy()   # what leg odometry anchored at the start reads
+        with pytest.raises(RemoteError) as e:
+            proc._handle_task(preset("paper/sticking/2/20").to_dict())
+        assert e.value.code == "approach_required"
+        assert "from its place in the selected stance" in str(e.value)
+        assert proc._pending is None and proc._task_seq == 0
+    finally:
+        proc.close()
