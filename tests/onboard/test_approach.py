@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ctcs.onboard.approach import approach_refusal, stance_mismatch
+from ctcs.onboard.approach import approach_refusal, stance_mismatch, stance_summary
 from ctcs.onboard.config import load_onboard_config
 
 
@@ -91,6 +91,17 @@ def test_the_controller_process_refuses_a_task_away_from_where_the_robot_stands(
             proc._handle_task(preset("paper/sticking/2/20").to_dict())
         assert e.value.code == "approach_required"
         assert "from its place in the selected stance" in str(e.value)
+        assert "the selected stance has the base at x = " in str(e.value)
         assert proc._pending is None and proc._task_seq == 0
     finally:
         proc.close()
+
+
+def test_the_stance_summary_names_the_base_pose(robot):
+    """Base x, y and yaw of the stance: a quaternion of yaw 30 deg about z reads 30.0 deg."""
+    q = robot.nominal_stand.copy()
+    q[:2] = [1.25, -0.5]
+    q[3:7] = [0.0, 0.0, np.sin(np.radians(15.0)), np.cos(np.radians(15.0))]  # x y z w
+    s = stance_summary(q, "wall")
+    assert s == "the selected stance has the base at x = 1.250 m, y = -0.500 m, yaw 30.0 deg, on wall"
+    assert stance_summary(q, None).endswith("on the ground only")

@@ -43,6 +43,16 @@ def stance_mismatch(robot: Any, surface: Any | None, q_now: np.ndarray,
     return StanceMismatch(foot_offsets_m=feet, base_offset_m=base, support_gap_m=gap)
 
 
+def stance_summary(q_sel: np.ndarray, surface_name: str | None) -> str:
+    """Where the selected stance q_sel (nq,) puts the robot, for an operator bringing it there:
+    base x, y [m] and yaw [deg] in the scene's world frame, and the support."""
+    x, y, z, w = (float(c) for c in q_sel[3:7])
+    yaw_deg = np.degrees(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    where = f"on {surface_name}" if surface_name is not None else "on the ground only"
+    return (f"the selected stance has the base at x = {q_sel[0]:.3f} m, y = {q_sel[1]:.3f} m, "
+            f"yaw {yaw_deg:.1f} deg, {where}")
+
+
 def approach_refusal(m: StanceMismatch, offset_max_m: float | None,
                      support_gap_max_m: float | None) -> str | None:
     """Why the stance is not reached (a one-line reason), or None when it is. A None limit

@@ -338,7 +338,7 @@ class OnboardProcess:
     def _check_approach(self, q_now: np.ndarray, result: dict[str, Any]) -> None:
         """On the robot: refuse a selected stance the robot does not already stand at (this
         controller does not walk there; RemoteError ``approach_required``)."""
-        from ctcs.onboard.approach import approach_refusal, stance_mismatch
+        from ctcs.onboard.approach import approach_refusal, stance_mismatch, stance_summary
 
         surface = None if result.get("surface") is None else self.scene.surface(result["surface"])
         q_sel = np.asarray(result["candidate"]["q"], dtype=float)
@@ -346,8 +346,9 @@ class OnboardProcess:
                                self.settings.approach_offset_max_m,
                                self.settings.approach_support_gap_max_m)
         if why is not None:
-            raise RemoteError(f"{why}: the controller does not walk to a stance; bring the robot "
-                              "there and send the task again (the previous task stays in force)",
+            raise RemoteError(f"{why}; {stance_summary(q_sel, result.get('surface'))}: the "
+                              "controller does not walk to a stance; bring the robot there and "
+                              "send the task again (the previous task stays in force)",
                               code="approach_required")
 
     def _await_switch(self, switch: _Switch) -> None:
