@@ -41,6 +41,12 @@ def heavy_walk_start(scene):
 
 
 @pytest.fixture(scope="session")
+def wall_walk_60_start(scene):
+    """(task, q, surface) for paper/walking/0/60 (60 N along the walk, on the wall)."""
+    return _start("paper/walking/0/60", scene)
+
+
+@pytest.fixture(scope="session")
 def table_pull_start(scene):
     """(task, q, surface) for paper/sticking/3/50 (50 N pulling the EE away from the support;
     selected on a table)."""

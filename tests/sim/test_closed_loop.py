@@ -195,3 +195,23 @@ def test_bad_setup_is_rejected(sticking_start, scene, robot):
         ClosedLoop(task, q_start=q, scene=scene, robot=robot)
     with pytest.raises(SimError, match="push"):
         Push(start_s=0.0, duration_s=-1.0, force_N=(0.0, 0.0, 0.0))
+
+
+def test_landing_at_the_plans_foothold_keeps_a_heavy_walk_going(wall_walk_60_start, scene, robot):
+    """walking/0/60 on the wall: with the swing landing where the MPC's plan puts the foot
+    (tracker.swing_target_from_plan, the default) the trot walks 3 s without a failed solve,
+    the EE within a few mm and the plate on the wall; landing at the Raibert point instead,
+    the stance legs' plan refers to footholds the feet are not on, the MPC fails (~1.9 s) and
+    the robot falls despite the safe stop."""
+    import dataclasses
+
+    from ctcs.control import default_controller_config
+
+    cfg = default_controller_config()
+    assert cfg.tracker.swing_target_from_plan
+    walked = _loop(wall_walk_60_start, scene, robot).run(3.0)
+    assert not walked.fell and walked.mpc_failures == 0 and walked.safe_stop_s is None
+    assert walked.ee_position_rmse_m < 0.005 and walked.support_contact_fraction > 0.8  # 1.1 mm, 93 % (4 s)
+    raibert = dataclasses.replace(cfg, tracker=dataclasses.replace(cfg.tracker, swing_target_from_plan=False))
+    fell = _loop(wall_walk_60_start, scene, robot, controller_config=raibert).run(3.0)
+    assert fell.mpc_failures >= 1 and fell.fell
