@@ -118,19 +118,19 @@ WholeBodyLp::WholeBodyLp(const pinocchio::Model& model, const LpLimits& limits)
     : model_(model), data_(model), limits_(limits), nv_(model.nv) {
   if (nv_ != 25) throw std::invalid_argument("WholeBodyLp: expected the composite robot (nv 25)");
   const std::pair<const char*, double> set[] = {
-      {"ground_mu", limits.ground_mu},
-      {"foot_force_min_N", limits.foot_force_min_N},
-      {"foot_force_max_N", limits.foot_force_max_N},
-      {"support_force_max_N", limits.support_force_max_N},
-      {"base_lin_accel_max_mps2", limits.base_lin_accel_max_mps2},
-      {"base_ang_accel_max_radps2", limits.base_ang_accel_max_radps2},
-      {"epsilon_per_N", limits.epsilon_per_N},
-      {"epsilon_velocity", limits.epsilon_velocity},
-      {"epsilon_accel", limits.epsilon_accel},
-      {"rhs_perturbation_N", limits.rhs_perturbation_N},
-      {"t_max_wrench_N", limits.t_max_wrench_N},
-      {"t_max_reach_m", limits.t_max_reach_m},
-      {"t_max_mobility_mps", limits.t_max_mobility_mps}};
+      CTCS_NAMED(limits, ground_mu),
+      CTCS_NAMED(limits, foot_force_min_N),
+      CTCS_NAMED(limits, foot_force_max_N),
+      CTCS_NAMED(limits, support_force_max_N),
+      CTCS_NAMED(limits, base_lin_accel_max_mps2),
+      CTCS_NAMED(limits, base_ang_accel_max_radps2),
+      CTCS_NAMED(limits, epsilon_per_N),
+      CTCS_NAMED(limits, epsilon_velocity),
+      CTCS_NAMED(limits, epsilon_accel),
+      CTCS_NAMED(limits, rhs_perturbation_N),
+      CTCS_NAMED(limits, t_max_wrench_N),
+      CTCS_NAMED(limits, t_max_reach_m),
+      CTCS_NAMED(limits, t_max_mobility_mps)};
   for (const auto& [name, v] : set)
     if (!std::isfinite(v) || v < 0)
       throw std::invalid_argument(std::string("LpLimits.") + name +

@@ -35,8 +35,7 @@ void require_set(const char* type, const Named& x, const NamedInt& n,
 
 }  // namespace
 
-// {"name", s.name}: each field named once.
-#define CTCS_FIELD(name) {#name, s.name}
+#define CTCS_FIELD(name) CTCS_NAMED(s, name)
 
 void require_configured(const MpcSettings& s) {
   require_set("MpcSettings",

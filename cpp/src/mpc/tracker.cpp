@@ -308,7 +308,7 @@ void Tracker::set_plan(const Plan& plan) {
   const bool stance_given = plan.stance.rows() == K && plan.stance.cols() == kNumFeet;
   for (int i = 0; i < kNumFeet; ++i) {
     p.plan_touchdown_t[i] = std::numeric_limits<double>::quiet_NaN();
-    if (!stance_given) continue;
+    if (!stance_given || !p.s.swing_target_from_plan) continue;  // only the swing target reads it
     for (int k = 1; k < K; ++k)
       if (plan.stance(k, i) && !plan.stance(k - 1, i)) {
         pinocchio::forwardKinematics(p.model, p.data, plan.q.row(k).transpose());

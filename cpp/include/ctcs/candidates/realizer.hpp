@@ -26,7 +26,6 @@
 #pragma once
 
 #include <cstdint>
-#include <limits>
 #include <string>
 #include <vector>
 
@@ -37,6 +36,7 @@
 #include "ctcs/candidates/arm_ik.hpp"
 #include "ctcs/candidates/leg_ik.hpp"
 #include "ctcs/candidates/theta.hpp"
+#include "ctcs/common/unset.hpp"
 
 namespace ctcs::candidates {
 
@@ -75,7 +75,6 @@ struct SurfaceSpec {
 /// python/ctcs/candidates/realization.py): unset (NaN) here, and rejected by the Realizer
 /// until set. The tolerances are the realizer's own and live here.
 struct RealizerSettings {
-  static constexpr double kUnset = std::numeric_limits<double>::quiet_NaN();
   double foot_radius_m = kUnset;        ///< foot sphere radius: the foothold's height [m]
   double leg_extension_max = kUnset;    ///< |thigh joint → foot| ≤ this × (thigh + calf)
   double arm_limit_margin_rad = kUnset; ///< realised arm joints keep this margin to the limits [rad]

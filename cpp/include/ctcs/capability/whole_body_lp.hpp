@@ -23,7 +23,6 @@
 
 #include <array>
 #include <cstdint>
-#include <limits>
 #include <string>
 #include <vector>
 
@@ -31,6 +30,7 @@
 #include <pinocchio/multibody/data.hpp>
 #include <pinocchio/multibody/model.hpp>
 
+#include "ctcs/common/unset.hpp"
 #include "ctcs/lp/dense_lp.hpp"
 
 namespace ctcs::capability {
@@ -39,7 +39,6 @@ namespace ctcs::capability {
 /// section lp; μ_g from the scene), set by python/ctcs/capability/evaluator.py; a
 /// default-constructed struct is unset (NaN) and WholeBodyLp rejects it, naming the field.
 struct LpLimits {
-  static constexpr double kUnset = std::numeric_limits<double>::quiet_NaN();
   double ground_mu = kUnset;              ///< μ_g, foot–ground
   double foot_force_min_N = kUnset;
   double foot_force_max_N = kUnset;

@@ -20,6 +20,8 @@
 
 #include <Eigen/Core>
 
+#include "ctcs/common/unset.hpp"
+
 namespace ctcs::mpc {
 
 constexpr int kNumFeet = 4;
@@ -99,9 +101,7 @@ struct Reference {
 // kUnset (NaN) or kUnsetInt, names empty, flags false, and the Mpc / Tracker constructors
 // reject any number left unset, naming it.
 
-/// A number not set from the configuration (rejected by the constructors that validate).
-inline constexpr double kUnset = std::numeric_limits<double>::quiet_NaN();
-inline constexpr int kUnsetInt = std::numeric_limits<int>::min();
+// kUnset, kUnsetInt: ctcs/common/unset.hpp.
 
 struct MpcSettings {
   std::array<std::string, kNumFeet> foot_frames{};  ///< configs/robot/assembly.yaml
