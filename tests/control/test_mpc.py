@@ -106,6 +106,40 @@ def test_plan_satisfies_dynamics_and_constraints(robot, q_balanced, make_mpc, cf
         assert (plan.support_force[:, 1] < -1.0).any()
 
 
+def test_a_stance_the_lps_certify_on_the_feet_alone_is_planned_still(robot, make_mpc, cfg):
+    """paper/sticking/3/60 (60 N pulling the tool away from table_0.20): the selected stance
+    holds on its feet alone (ground-only T1 of the LPs, with the whole friction pyramid from
+    f_min up). From rest there, the MPC plans it still, with feet at the edge of that pyramid
+    where the load is light: friction the former per-generator bounds (f_min/4 ≤ β) cut off,
+    under which this plan rolled the base at 0.6 rad/s from its first knot."""
+    import ctcs
+    from ctcs.capability.evaluator import ExactEvaluator
+    from ctcs.control import reference_from_task
+    from ctcs.scene import load_scene
+    from ctcs.task import preset
+
+    scene = load_scene()
+    task = preset("paper/sticking/3/60")
+    sel = ctcs.select(task, scene=scene, candidates_per_surface=200, seed=0)
+    assert sel.certified and sel.surface == "table_0.20"
+    q = np.asarray(sel.q, dtype=float)
+    si = scene.names.index(sel.surface)
+    ev = ExactEvaluator(robot, scene)
+    assert ev.evaluate(task, q[None], np.array([si]), ground_only=True, screen_only=True).t1.all()
+
+    ref = reference_from_task(task, q, scene.surface(sel.surface), t_ref_s=0.0, config=cfg, robot=robot)
+    settings = cfg.mpc_settings(robot, scene.ground_mu)
+    plan = _solve(make_mpc(), ref, q)
+    assert plan.status in ("solved", "acceptable")
+    assert np.abs(plan.v[:, :6]).max() < 0.15  # m/s, rad/s: still (0.6 rad/s before)
+    F = plan.foot_forces.reshape(-1, 4, 3)
+    mu = scene.ground_mu / math.sqrt(2.0)
+    use = np.abs(F[:, :, :2]).max(axis=2) / (mu * F[:, :, 2])  # share of the pyramid, per axis
+    assert (use > 1.0 - settings.foot_force_min_N / F[:, :, 2] + 0.05).any()
+    res = plan_residuals(robot, plan, ref, settings)
+    assert res["friction"] < ROW_TOL and res["normal_bounds"] < ROW_TOL
+
+
 def test_warm_start_reduces_iterations(robot, make_mpc):
     q0 = robot.nominal_stand
     ref = make_reference(q0, ee_wrench=[-20, 0, -20, 0, 0, 0])

@@ -34,16 +34,16 @@ def walking_start(scene):
 
 
 @pytest.fixture(scope="session")
-def heavy_walk_start(scene):
-    """(task, q, surface) for paper/walking/6/70 (70 N at the tool while walking along the wall;
-    its MPC fails within the first second)."""
-    return _start("paper/walking/6/70", scene)
+def failing_trot_start(scene):
+    """(task, q, surface) for paper/walking/5/60 (60 N down at the tool while walking along
+    rail_0.22; the trot's first MPC solve fails)."""
+    return _start("paper/walking/5/60", scene)
 
 
 @pytest.fixture(scope="session")
-def wall_walk_60_start(scene):
-    """(task, q, surface) for paper/walking/0/60 (60 N along the walk, on the wall)."""
-    return _start("paper/walking/0/60", scene)
+def wall_walk_70_start(scene):
+    """(task, q, surface) for paper/walking/0/70 (70 N along the walk, on the wall)."""
+    return _start("paper/walking/0/70", scene)
 
 
 @pytest.fixture(scope="session")

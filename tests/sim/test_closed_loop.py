@@ -114,27 +114,27 @@ def test_holding_the_end_effector_in_world_quiets_the_hung_load(walking_start, s
     assert held.force_rmse_N < 0.7 * loose.force_rmse_N, (held.force_rmse_N, loose.force_rmse_N)
 
 
-def test_a_safe_stop_keeps_a_failing_trot_up(heavy_walk_start, scene, robot):
-    """walking/6/70: the MPC fails while trotting. With the safe stop (the default) the robot
-    stands at the next touchdown and stays up with the plate on the wall; without it, it runs
-    on the last plan and falls."""
+def test_a_safe_stop_keeps_a_failing_trot_up(failing_trot_start, scene, robot):
+    """walking/5/60 on rail_0.22: the trot's first MPC solve fails. With the safe stop (the
+    default) the robot stands at once, on a touchdown boundary, and stays up with the plate on
+    the rail; without it, it trots on the failed plan and falls (at 2.05 s)."""
     import dataclasses
 
     from ctcs.control import default_controller_config
 
     cfg = default_controller_config()
     assert cfg.loop.safe_stop_after_failures >= 1
-    stopped = _loop(heavy_walk_start, scene, robot).run(4.0)
+    stopped = _loop(failing_trot_start, scene, robot).run(4.0)
     assert stopped.safe_stop_s is not None and not stopped.fell
     half = 0.5 * cfg.gait.trot_period_s
     assert stopped.safe_stop_s / half == pytest.approx(round(stopped.safe_stop_s / half), abs=1e-6)
     tr = stopped.trace
-    after = tr.t_s > stopped.safe_stop_s + 1.5  # it settles within ~1.5 s (7 cm back along x)
+    after = tr.t_s > stopped.safe_stop_s + 1.5  # it settles within ~1.5 s
     moved = np.linalg.norm(tr.base_position_m[-1] - tr.base_position_m[after][0])
     assert moved < 0.005                                            # and then stands [m]
-    assert np.mean(tr.support_normal_force_N[after] > 1.0) > 0.9   # still leaning on the wall
+    assert np.mean(tr.support_normal_force_N[after] > 1.0) > 0.9   # still leaning on the rail
     off = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, safe_stop_after_failures=0))
-    going = _loop(heavy_walk_start, scene, robot, controller_config=off).run(4.0)
+    going = _loop(failing_trot_start, scene, robot, controller_config=off).run(4.0)
     assert going.safe_stop_s is None and going.fell
 
 
@@ -197,21 +197,21 @@ def test_bad_setup_is_rejected(sticking_start, scene, robot):
         Push(start_s=0.0, duration_s=-1.0, force_N=(0.0, 0.0, 0.0))
 
 
-def test_landing_at_the_plans_foothold_keeps_a_heavy_walk_going(wall_walk_60_start, scene, robot):
-    """walking/0/60 on the wall: with the swing landing where the MPC's plan puts the foot
+def test_landing_at_the_plans_foothold_keeps_a_heavy_walk_going(wall_walk_70_start, scene, robot):
+    """walking/0/70 on the wall: with the swing landing where the MPC's plan puts the foot
     (tracker.swing_target_from_plan, the default) the trot walks 3 s without a failed solve,
     the EE within a few mm and the plate on the wall; landing at the Raibert point instead,
-    the stance legs' plan refers to footholds the feet are not on, the MPC fails (~1.9 s) and
-    the robot falls despite the safe stop."""
+    the stance legs' plan refers to footholds the feet are not on, the MPC fails (from 1.3 s)
+    and the robot falls (1.78 s) despite the safe stop."""
     import dataclasses
 
     from ctcs.control import default_controller_config
 
     cfg = default_controller_config()
     assert cfg.tracker.swing_target_from_plan
-    walked = _loop(wall_walk_60_start, scene, robot).run(3.0)
+    walked = _loop(wall_walk_70_start, scene, robot).run(3.0)
     assert not walked.fell and walked.mpc_failures == 0 and walked.safe_stop_s is None
-    assert walked.ee_position_rmse_m < 0.005 and walked.support_contact_fraction > 0.8  # 1.1 mm, 93 % (4 s)
+    assert walked.ee_position_rmse_m < 0.005 and walked.support_contact_fraction > 0.8  # 1.4 mm, 89 %
     raibert = dataclasses.replace(cfg, tracker=dataclasses.replace(cfg.tracker, swing_target_from_plan=False))
-    fell = _loop(wall_walk_60_start, scene, robot, controller_config=raibert).run(3.0)
+    fell = _loop(wall_walk_70_start, scene, robot, controller_config=raibert).run(3.0)
     assert fell.mpc_failures >= 1 and fell.fell

@@ -4,8 +4,10 @@
 // the semi-implicit integration q_{k+1} = q_k ⊕ dt v_{k+1} holds by construction.
 // Decision vector, stage-major (stage k = 0 … N−1, 51 values each):
 //   [ β_k (4 feet × 4 pyramid generators) | β^c_k (4, plate) | w_k (6, EE wrench) | Δ_{k+1} (nv) ]
-// Rows per stage k (40): centroidal momentum (6), joint torques (19), feet kinematics (12),
-// plate kinematics (3). Friction pyramids and force bounds are bounds on β.
+// Rows per stage k (45): centroidal momentum (6), joint torques (19), feet kinematics (12),
+// plate kinematics (3), normal forces (4 feet, plate). The friction pyramids are the signs of β
+// (β ≥ 0); the normal-force bounds are rows on Σβ, so that the pyramid is whole at every load
+// (bounds of f_min/4 on each generator cut its edges by f_min/λ_n; docs/controller.md).
 #include "ctcs/mpc/mpc.hpp"
 #include "ctcs/nlp/ipopt_lock.hpp"
 
@@ -51,7 +53,7 @@ constexpr int kEe = 5;
 // Stage layout: [β_feet (4 × 4) | β_plate (4) | w (6) | Δ_{k+1} (25)].
 constexpr int kB = 0, kBp = 16, kW = 20, kD = 26, kStage = 51, kNf = 26;
 // Row layout per stage.
-constexpr int kRCen = 0, kRTor = 6, kRFeet = 25, kRPlate = 37, kRows = 40;
+constexpr int kRCen = 0, kRTor = 6, kRFeet = 25, kRPlate = 37, kRNormal = 40, kRows = 45;
 // Local columns of a stage's Jacobian block: [Δ_{k−1} | Δ_k | β w (stage k) | Δ_{k+1}].
 constexpr int kCDkm1 = 0, kCDk = 25, kCF = 50, kCDk1 = 76, kLocalCols = 101;
 
@@ -496,6 +498,7 @@ void Mpc::Impl::build_structure() {
     for (int j = 0; j < nv; ++j)
       if (in_chain(parent[i], j))
         for (int r = 0; r < 3; ++r) { mask(r0 + r, kCDk + j) = true; mask(r0 + r, kCDk1 + j) = true; }
+    mask.block(kRNormal + i, kCF + (i < kNumFeet ? kB + 4 * i : kBp), 1, 4).setConstant(true);
   }
   jac_idx.clear();
   jac_src.clear();
@@ -620,18 +623,28 @@ void Mpc::Impl::prepare() {
   const SupportMode mode = ref.support.mode;
   for (int k = 0; k < N; ++k) {
     const int b = kStage * k, r0 = kRows * k;
+    // Generators: β ≥ 0 (the pyramid); the normal force Σβ of a stance foot in [f_min, f_max]
+    // is its row (swing feet: β = 0, the row free).
     for (int i = 0; i < kNumFeet; ++i) {
       const int c = b + kB + 4 * i;
-      xl.segment<4>(c).setConstant(stance[k][i] ? 0.25 * s.foot_force_min_N : 0.0);
-      xu.segment<4>(c).setConstant(stance[k][i] ? 0.25 * s.foot_force_max_N : 0.0);
+      xl.segment<4>(c).setZero();
+      xu.segment<4>(c).setConstant(stance[k][i] ? s.foot_force_max_N : 0.0);
+      gl[r0 + kRNormal + i] = stance[k][i] ? s.foot_force_min_N : -kInf;
+      gu[r0 + kRNormal + i] = stance[k][i] ? s.foot_force_max_N : kInf;
     }
     xl.segment<4>(b + kBp).setZero();
     xu.segment<4>(b + kBp).setZero();
+    gl[r0 + kRNormal + kNumFeet] = -kInf;
+    gu[r0 + kRNormal + kNumFeet] = kInf;
     // The support normal force is λ_n = Σ β^c (sticking: every edge has unit normal part) or β^c_0
-    // (sliding): bounded to [support_force_min_N, support_force_max_N] (a plan always leans).
+    // (sliding): in [support_force_min_N, support_force_max_N] (a plan always leans). Sticking:
+    // each generator ≥ support_force_min_N / 4, so the least lean is purely normal and friction
+    // is planned only on the normal force above it, |λ_t| ≤ μ_s'(λ_n − support_force_min_N)/√2
+    // per axis (the plate's force is realised only through the lean); the cap is the row.
     if (mode == SupportMode::kSticking) {
       xl.segment<4>(b + kBp).setConstant(0.25 * s.support_force_min_N);
-      xu.segment<4>(b + kBp).setConstant(0.25 * s.support_force_max_N);
+      xu.segment<4>(b + kBp).setConstant(s.support_force_max_N);
+      gu[r0 + kRNormal + kNumFeet] = s.support_force_max_N;
     }
     if (mode == SupportMode::kSliding) {
       xl[b + kBp] = s.support_force_min_N;
@@ -869,6 +882,12 @@ void Mpc::Impl::eval_stage(int k, bool derivs) {
       J.block(kRPlate, kCDk, 3, nv) = -Rs.transpose() * a.J[kPlate].topRows<3>();
       J.block(kRPlate + 2, kCDk, 1, nv) *= gap_rho;
     }
+  }
+  // Normal forces (linear in β): e_z·F of each foot, n·F of the plate.
+  for (int i = 0; i <= kNumFeet; ++i) {
+    const Vector3d nrm = i < kNumFeet ? Vector3d::UnitZ() : Vector3d(Rs.col(2));
+    g[kRNormal + i] = nrm.dot(a.F[i]);
+    if (derivs) J.block<1, 4>(kRNormal + i, kCF + bcol[i]) = nrm.transpose() * *G[i];
   }
 }
 
