@@ -40,6 +40,9 @@ from multiprocessing import Pool
 HELD_EE_RMSE_MM = 10.0
 #: ... and with the plate on its support in at least this share of the ticks.
 HELD_CONTACT_SHARE = 0.5
+#: A plan asks a stance foot for its whole friction pyramid at this share or more (the
+#: pyramid's corners are on the Coulomb cone).
+FRICTION_EDGE = 0.99
 
 MODES = ("sticking", "walking")
 MAGNITUDES_N = (5, 10, 20, 30, 40, 50, 60, 70)
@@ -104,6 +107,7 @@ def _run(job: tuple[str, float, float, list[str], bool | None]) -> dict:
             "force_magnitude_rmse_N": r["force_magnitude_rmse_N"],
             "mpc_failures": r["mpc_failures"], "trot_balanced": r["trot_balanced"],
             "safe_stop_s": r["safe_stop_s"],
+            "foot_friction_use_max": r["foot_friction_use"]["max"],
             "wall_s": time.perf_counter() - t0}
 
 
@@ -112,6 +116,7 @@ def _summary(rows: list[dict], mode: str) -> dict:
     ran = [r for r in rs if "error" not in r]
     standing = [r["ee_rmse_mm"] for r in ran if not r["fell"]]
     falls = Counter(r["magnitude_N"] for r in ran if r["fell"])
+    edge = [r for r in ran if (r["foot_friction_use_max"] or 0.0) >= FRICTION_EDGE]
     return {"conditions": len(rs), "no_certified_selection": len(rs) - len(ran), "ran": len(ran),
             "fell": sum(r["fell"] for r in ran), "held": sum(r["held"] for r in ran),
             "falls_by_magnitude_N": {f"{k:g}": falls.get(k, 0)
@@ -121,7 +126,10 @@ def _summary(rows: list[dict], mode: str) -> dict:
             "safe_stops": sum(r["safe_stop_s"] is not None for r in ran),
             # walking: the falls among the selections whose trot phases balance over a cycle
             # (ctcs.capability.trot) and among those whose phases do not
-            "fell_of_trot_balanced": _ratio(ran, True), "fell_of_trot_unbalanced": _ratio(ran, False)}
+            "fell_of_trot_balanced": _ratio(ran, True), "fell_of_trot_unbalanced": _ratio(ran, False),
+            # [falls, runs] among the runs whose plans put a stance foot on the edge of its
+            # friction pyramid (ControllerStats.foot_friction_use ≥ FRICTION_EDGE)
+            "fell_of_friction_edge": [sum(r["fell"] for r in edge), len(edge)]}
 
 
 def _ratio(ran: list[dict], balanced: bool) -> list[int] | None:

@@ -52,6 +52,31 @@ def test_lockstep_is_deterministic_and_replans_at_10_hz(robot, cfg):
     np.testing.assert_allclose(c1[-1].q_des, q0[7:], atol=2e-2)
 
 
+def test_friction_use_is_reported_per_solve(robot, cfg):
+    """ControllerStats.foot_friction_use: per solve, the most-used stance foot's share of its
+    friction pyramid at the fresh plan's first interval — small on an unloaded stand, larger
+    with the tool pushed sideways (the feet carry the push), NaN for a failed solve."""
+    from ctcs.scene import load_scene
+
+    q0 = robot.nominal_stand
+    v0 = np.zeros(robot.nv)
+    mu_axis = load_scene().ground_mu / math.sqrt(2.0)
+    uses = []
+    for wrench in ([0, 0, 0, 0, 0, 0], [0, 40, 0, 0, 0, 0]):
+        ctrl = Controller(make_reference(q0, ee_wrench=wrench), mode="lockstep", config=cfg)
+        ctrl.step(0.0, q0, v0)
+        plan = ctrl.plan
+        f = plan.foot_forces[0].reshape(4, 3)
+        expect = max(max(abs(fx), abs(fy)) / (mu_axis * fz) for fx, fy, fz in f)
+        (use,) = ctrl.stats.foot_friction_use
+        assert use == pytest.approx(expect, rel=1e-12)
+        uses.append(use)
+    assert uses[0] < 0.05 and uses[1] > 5 * uses[0] + 0.1
+    _fail_from_now_on(ctrl, robot, cfg)
+    ctrl.step(0.1, q0, v0)
+    assert ctrl.stats.failures == 1 and math.isnan(ctrl.stats.foot_friction_use[-1])
+
+
 def _one_iteration(cfg):
     """cfg with Ipopt limited to one iteration: every solve fails."""
     return dataclasses.replace(cfg, mpc=dataclasses.replace(

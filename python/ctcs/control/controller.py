@@ -74,6 +74,22 @@ class ControllerStats:
     solve_cpu_times_s: tuple[float, ...]     #: CPU time of the solving thread, same solves [s]
     iterations: tuple[int, ...]              #: Ipopt iterations, same solves
     last_plan_status: str
+    #: same solves: the share of the friction pyramid (μ_g/√2 per axis, the LPs' and the MPC's)
+    #: that the fresh plan's first interval asks of its most-used stance foot,
+    #: max(|f_x|, |f_y|)/(μ_g/√2 · f_z) (1: on the pyramid's edge, whose corners are on the
+    #: Coulomb cone: any force error slips the foot); NaN for a solve without a fresh plan
+    foot_friction_use: tuple[float, ...] = ()
+
+
+def foot_friction_use(plan: Any, mu_axis: float) -> float:
+    """max over the stance feet of max(|f_x|, |f_y|) / (mu_axis · f_z) in the plan's first
+    interval (mu_axis: the pyramid's half-width μ_g/√2); 0 with no stance foot."""
+    f = np.asarray(plan.foot_forces, dtype=float)[0].reshape(4, 3)
+    stance = np.asarray(plan.stance, dtype=bool)[0]
+    if not stance.any():
+        return 0.0
+    fs = f[stance]
+    return float(np.max(np.max(np.abs(fs[:, :2]), axis=1) / (mu_axis * np.maximum(fs[:, 2], 1e-9))))
 
 
 class Controller:
@@ -92,7 +108,9 @@ class Controller:
         self.config = config if config is not None else default_controller_config()
         self.robot = robot if robot is not None else load_robot()
         urdf = str(self.robot.urdf_path)
-        self.mpc = _core.mpc.Mpc(urdf, self.config.mpc_settings(self.robot, ground_mu))
+        mpc_settings = self.config.mpc_settings(self.robot, ground_mu)
+        self._foot_mu = mpc_settings.mu_ground / math.sqrt(2.0)  # the pyramid's half-width per axis
+        self.mpc = _core.mpc.Mpc(urdf, mpc_settings)
         self.tracker = _core.mpc.Tracker(urdf, self.config.tracker_settings(self.robot, ground_mu))
         self._lock = threading.Lock()
         self._pending: Any | None = None   # plan handed over by the worker
@@ -110,6 +128,7 @@ class Controller:
         self._times: deque[float] = deque(maxlen=SOLVE_HISTORY)
         self._cpu: deque[float] = deque(maxlen=SOLVE_HISTORY)
         self._iters: deque[int] = deque(maxlen=SOLVE_HISTORY)
+        self._friction_use: deque[float] = deque(maxlen=SOLVE_HISTORY)
         self._last_status = "hold"
         self._counts = (0, 0, 0, 0)       # (solves, deadline misses, failures, cold retries), read from the MPC
         self._accepted: Any | None = None  # copy of the MPC's current plan after the last solve
@@ -224,7 +243,8 @@ class Controller:
                 safe_stop_s=self._safe_stop_s,
                 replans_skipped=self._skipped, replans_dropped=self._dropped,
                 solve_times_s=tail(self._times), solve_cpu_times_s=tail(self._cpu),
-                iterations=tail(self._iters), last_plan_status=self._last_status)
+                iterations=tail(self._iters), last_plan_status=self._last_status,
+                foot_friction_use=tail(self._friction_use))
 
     @property
     def plan(self):
@@ -281,6 +301,7 @@ class Controller:
         self._times.append(plan.solve_time_s)
         self._cpu.append(cpu_s)
         self._iters.append(plan.iterations)
+        self._friction_use.append(foot_friction_use(plan, self._foot_mu) if plan.fresh else math.nan)
         self._last_status = plan.status
         if not plan.fresh:
             log.warning("MPC solve at t=%.3f s: %s (Ipopt: %s; %.1f ms, %d iterations); keeping the "

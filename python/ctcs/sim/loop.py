@@ -126,6 +126,9 @@ class SimResult:
     mpc_solve_s: dict[str, float | None]          #: wall-clock solve time p50/p99/max [s]
     mpc_solve_cpu_s: dict[str, float | None]      #: solving thread's CPU time p50/p99/max [s]
     mpc_iterations: dict[str, float | None]
+    #: p50/p99/max over the fresh plans of the share of its friction pyramid that the most-used
+    #: stance foot is asked for (ControllerStats.foot_friction_use; 1: on the edge)
+    foot_friction_use: dict[str, float | None]
     solves: int
     deadline_misses: int
     solves_over_budget: int           #: solves slower than loop.solve_deadline_s (wall clock)
@@ -372,6 +375,7 @@ class ClosedLoop:
         budget = self.ccfg.loop.solve_deadline_s
         solve_t = np.asarray(st.solve_times_s, dtype=float)
         sim_t = float(tr.t_s[-1])
+        use = np.asarray(st.foot_friction_use, dtype=float)
         return SimResult(
             mode=task.mode, surface=self.surface.name, support_friction=self.support_friction,
             support_mu=float(self.surface.mu_static if not walking else self.surface.mu_kinetic),
@@ -393,6 +397,7 @@ class ClosedLoop:
             mpc_solve_s=metrics.summary(solve_t),
             mpc_solve_cpu_s=metrics.summary(np.asarray(st.solve_cpu_times_s, dtype=float)),
             mpc_iterations=metrics.summary(np.asarray(st.iterations, dtype=float)),
+            foot_friction_use=metrics.summary(use[np.isfinite(use)]),
             solves=st.solves, deadline_misses=st.deadline_misses,
             solves_over_budget=int(np.count_nonzero(solve_t > budget)),
             mpc_failures=st.failures, mpc_cold_retries=st.cold_retries, safe_stop_s=st.safe_stop_s,
