@@ -374,6 +374,7 @@ def _check_holding_inner(stack, ack, hold_s: float) -> None:
     s = st.status
     assert s["mode"] == "tracking" and s["surface"] == surface and s["task_seq"] == seq, s
     assert s["solve"]["solves"] > 0 and s["watchdog"]["state_fresh"], s
+    assert 0.0 < s["solve"]["foot_friction_use_last"] <= s["solve"]["foot_friction_use_max"] < 0.99, s["solve"]
     base = np.array([d["q"][:3] for d in window])
     err = np.linalg.norm(base - q_c[:3], axis=1)
     # Measured on a loaded 2-core machine: ≤ 5 mm from the candidate, ≤ 2 mm of height drift

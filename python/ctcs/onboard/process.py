@@ -507,6 +507,8 @@ class OnboardProcess:
         st = self._controller.recent_stats(STATUS_SOLVES)
         times, cpu, iters = (np.array(st.solve_times_s), np.array(st.solve_cpu_times_s),
                              np.array(st.iterations))
+        use = np.array(st.foot_friction_use, dtype=float)
+        use = use[np.isfinite(use)]
         return {
             "tracking": {
                 "base_height_m": float(q[2]),
@@ -528,6 +530,10 @@ class OnboardProcess:
                 "cpu_p99_s": float(np.quantile(cpu, 0.99)) if len(cpu) else None,
                 "iterations_median": float(np.median(iters)) if len(iters) else None,
                 "last_plan_status": st.last_plan_status,
+                # share of its friction pyramid the plans ask of their most-used stance foot
+                # (1: on the edge, a slip is likely; ControllerStats.foot_friction_use)
+                "foot_friction_use_last": float(use[-1]) if len(use) else None,
+                "foot_friction_use_max": float(use.max()) if len(use) else None,
             },
         }
 
