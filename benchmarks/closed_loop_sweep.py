@@ -40,9 +40,6 @@ from multiprocessing import Pool
 HELD_EE_RMSE_MM = 10.0
 #: ... and with the plate on its support in at least this share of the ticks.
 HELD_CONTACT_SHARE = 0.5
-#: A plan asks a stance foot for its whole friction pyramid at this share or more (the
-#: pyramid's corners are on the Coulomb cone).
-FRICTION_EDGE = 0.99
 
 MODES = ("sticking", "walking")
 MAGNITUDES_N = (5, 10, 20, 30, 40, 50, 60, 70)
@@ -116,6 +113,8 @@ def _summary(rows: list[dict], mode: str) -> dict:
     ran = [r for r in rs if "error" not in r]
     standing = [r["ee_rmse_mm"] for r in ran if not r["fell"]]
     falls = Counter(r["magnitude_N"] for r in ran if r["fell"])
+    from ctcs.control.controller import FRICTION_EDGE
+
     edge = [r for r in ran if (r["foot_friction_use_max"] or 0.0) >= FRICTION_EDGE]
     return {"conditions": len(rs), "no_certified_selection": len(rs) - len(ran), "ran": len(ran),
             "fell": sum(r["fell"] for r in ran), "held": sum(r["held"] for r in ran),

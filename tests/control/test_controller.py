@@ -77,6 +77,29 @@ def test_friction_use_is_reported_per_solve(robot, cfg):
     assert ctrl.stats.failures == 1 and math.isnan(ctrl.stats.foot_friction_use[-1])
 
 
+def test_a_plan_at_the_friction_edge_is_reported_once(robot, cfg, caplog):
+    """paper/sticking/3/60's stance holds only with feet on the edge of their friction pyramid
+    (tests/control/test_mpc.py): the controller warns once per reference, not per solve."""
+    import ctcs
+    from ctcs.control.controller import FRICTION_EDGE
+    from ctcs.scene import load_scene
+    from ctcs.task import preset
+
+    scene = load_scene()
+    task = preset("paper/sticking/3/60")
+    sel = ctcs.select(task, scene=scene, candidates_per_surface=200, seed=0)
+    q = np.asarray(sel.q, dtype=float)
+    ref = reference_from_task(task, q, scene.surface(sel.surface), t_ref_s=0.0, config=cfg, robot=robot)
+    v0 = np.zeros(robot.nv)
+    with caplog.at_level("WARNING", logger="ctcs.control.controller"):
+        ctrl = Controller(ref, mode="lockstep", config=cfg, ground_mu=scene.ground_mu)
+        ctrl.step(0.0, q, v0)
+        ctrl.step(0.1, q, v0)
+    uses = ctrl.stats.foot_friction_use
+    assert len(uses) == 2 and min(uses) >= FRICTION_EDGE
+    assert sum("friction pyramid" in r.getMessage() for r in caplog.records) == 1
+
+
 def _one_iteration(cfg):
     """cfg with Ipopt limited to one iteration: every solve fails."""
     return dataclasses.replace(cfg, mpc=dataclasses.replace(

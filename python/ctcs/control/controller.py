@@ -81,6 +81,11 @@ class ControllerStats:
     foot_friction_use: tuple[float, ...] = ()
 
 
+#: A plan that asks a stance foot for this share of its friction pyramid or more has it on the
+#: pyramid's edge, whose corners lie on the Coulomb cone (:func:`foot_friction_use`).
+FRICTION_EDGE = 0.99
+
+
 def foot_friction_use(plan: Any, mu_axis: float) -> float:
     """max over the stance feet of max(|f_x|, |f_y|) / (mu_axis · f_z) in the plan's first
     interval (mu_axis: the pyramid's half-width μ_g/√2); 0 with no stance foot."""
@@ -139,6 +144,7 @@ class Controller:
         self._safe_stop_due_s: float | None = None  # a safe stop waits for this touchdown [s]
         self._safe_stop_s: float | None = None      # when the stand reference took over [s]
         self._ticks_on_reference = 0  # tracker updates since the reference was set (0: no foot has lifted)
+        self._friction_edge_logged = False  # a plan at FRICTION_EDGE was reported under this reference
         self.reference = reference
         self.set_reference(reference)
         if mode == "realtime":
@@ -158,6 +164,7 @@ class Controller:
         self._safe_stop_due_s = None   # a new task cancels a pending stop and re-arms it
         self._safe_stop_s = None
         self._ticks_on_reference = 0
+        self._friction_edge_logged = False
         self._next_replan = -math.inf  # replan at the next step
 
     def prime(self, t_s: float, q: np.ndarray, v: np.ndarray) -> None:
@@ -301,7 +308,13 @@ class Controller:
         self._times.append(plan.solve_time_s)
         self._cpu.append(cpu_s)
         self._iters.append(plan.iterations)
-        self._friction_use.append(foot_friction_use(plan, self._foot_mu) if plan.fresh else math.nan)
+        use = foot_friction_use(plan, self._foot_mu) if plan.fresh else math.nan
+        self._friction_use.append(use)
+        if use >= FRICTION_EDGE and not self._friction_edge_logged:
+            self._friction_edge_logged = True
+            log.warning("MPC plan at t=%.3f s asks a stance foot for %.0f %% of its friction pyramid: "
+                        "the task is at this stance's friction limit, a foot is likely to slip "
+                        "(reported once per reference)", t_s, 100 * use)
         self._last_status = plan.status
         if not plan.fresh:
             log.warning("MPC solve at t=%.3f s: %s (Ipopt: %s; %.1f ms, %d iterations); keeping the "
