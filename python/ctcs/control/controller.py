@@ -313,7 +313,7 @@ class Controller:
         if use >= FRICTION_EDGE and not self._friction_edge_logged:
             self._friction_edge_logged = True
             log.warning("MPC plan at t=%.3f s asks a stance foot for %.0f %% of its friction pyramid: "
-                        "the task is at this stance's friction limit, a foot is likely to slip "
+                        "the stance is at its friction limit and a foot may slip "
                         "(reported once per reference)", t_s, 100 * use)
         self._last_status = plan.status
         if not plan.fresh:
