@@ -78,6 +78,7 @@ tracker:
   ee_world_feedback: true       # the arm (its accelerations and joint targets) holds the EE on p_e^d(t) in world (false: the plan's joints only)
   ee_kp_per_s2: 400.0           # EE task: J_e a + J̇_e v = kp (p_e^d(t) − p_e) + kd (v_b^d − v_e), world
   ee_kd_per_s: 40.0
+  ee_base_accel_observer_time_constant_s: 0.0  # trot: > 0 makes the arm compensate the base's measured acceleration, low-passed with this [s], not only the desired one; 0.01 halves walking/5/20's hung-load force error but clips heavy walks' QPs (docs/controller.md): off
   contact_kd_per_s: 20.0        # stance contacts: J a + J̇ v = −kd J v
   support_gap_kp_per_s2: 100.0  # kinematic plate normal: n·a_c = −kd n·v_c − kp d, d = distance to the plane [m]
   # Plate normal force-controlled: n·λ = max(planned n·λ, mpc.support_force_min_N), the normal

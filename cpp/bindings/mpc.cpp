@@ -209,6 +209,8 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("support_normal_force_min_N", &TrackerSettings::support_normal_force_min_N)
       .def_readwrite("smooth_feedforward", &TrackerSettings::smooth_feedforward)
       .def_readwrite("swing_target_from_plan", &TrackerSettings::swing_target_from_plan)
+      .def_readwrite("ee_base_accel_observer_time_constant_s",
+                     &TrackerSettings::ee_base_accel_observer_time_constant_s)
       .def_readwrite("w_base_acceleration", &TrackerSettings::w_base_acceleration)
       .def_readwrite("w_joint_acceleration", &TrackerSettings::w_joint_acceleration)
       .def_readwrite("w_arm_acceleration", &TrackerSettings::w_arm_acceleration)
@@ -252,6 +254,7 @@ void bind_mpc(py::module_& m) {
       .def_readonly("tau", &TrackingQpReport::tau)
       .def_readonly("ee_wrench", &TrackingQpReport::ee_wrench)
       .def_readonly("a_des", &TrackingQpReport::a_des)
+      .def_readonly("base_accel_correction", &TrackingQpReport::base_accel_correction)
       .def_readonly("dynamics_residual", &TrackingQpReport::dynamics_residual)
       .def_readonly("contact_residual", &TrackingQpReport::contact_residual)
       .def_readonly("friction_violation", &TrackingQpReport::friction_violation)

@@ -409,3 +409,44 @@ def test_tracker_holds_past_the_plan_horizon(robot, make_mpc, make_tracker):
     off.set_plan(plan)
     np.testing.assert_allclose(off.update(t_end + 0.5, plan.q[-1], np.zeros(robot.nv)).q_des,
                                plan.q[-1][7:], atol=1e-9)
+
+
+def test_base_acceleration_observer_is_the_low_passed_prediction_error(robot, q_balanced, make_mpc,
+                                                                       make_tracker, cfg):
+    """Trot, EE held in world: the base acceleration the arm compensates is the desired one plus
+    c_k = c_{k−1} + α (r_k − c_{k−1}), α = dt/(τ + dt), r_k = (v_k − v_{k−1})/dt − a_des,k−1 (base
+    rows): recomputed here from the reports while the base accelerates upward at 1 m/s² that
+    the plan does not ask for; c follows r. Off (τ = 0) or standing, the correction is zero."""
+    tau = 0.01  # s (configured off: docs/controller.md)
+    assert cfg.tracker.ee_world_feedback
+    dt = cfg.loop.control_period_s
+    trk, _, plan = _trotting_tracker(robot, q_balanced, make_mpc, make_tracker,
+                                     ee_base_accel_observer_time_constant_s=tau)
+    v = np.zeros(robot.nv)
+    v[0] = 0.1
+    np.testing.assert_array_equal(trk.last_qp.base_accel_correction, 0.0)  # first tick: no difference yet
+    a_prev = np.asarray(trk.last_qp.a_des)[:6].copy()
+    c = np.zeros(6)
+    alpha = dt / (tau + dt)
+    for k in range(1, 31):
+        v_prev = v.copy()
+        v[2] += 1.0 * dt  # the base's z velocity grows at 1 m/s²
+        trk.update(k * dt, q_balanced, v)
+        r = (v[:6] - v_prev[:6]) / dt - a_prev
+        c = c + alpha * (r - c)
+        np.testing.assert_allclose(trk.last_qp.base_accel_correction, c, rtol=1e-9, atol=1e-9)
+        a_prev = np.asarray(trk.last_qp.a_des)[:6].copy()
+    # r_z: the unplanned 1 m/s² and the base feedback's growing pull against v_z; c follows
+    # that ramp one time constant behind (0.89 r_z after 30 ticks)
+    assert r[2] > 1.0 and 0.8 * r[2] < c[2] < r[2]
+    off, _, _ = _trotting_tracker(robot, q_balanced, make_mpc, make_tracker, plan=plan,
+                                  ee_base_accel_observer_time_constant_s=0.0)
+    v[:] = 0.0
+    v[0], v[2] = 0.1, 0.002
+    off.update(dt, q_balanced, v)
+    np.testing.assert_array_equal(off.last_qp.base_accel_correction, 0.0)
+    stand = make_tracker(ee_base_accel_observer_time_constant_s=tau)
+    stand.set_reference(make_reference(q_balanced))
+    stand.update(0.0, q_balanced, np.zeros(robot.nv))
+    stand.update(dt, q_balanced, v)
+    np.testing.assert_array_equal(stand.last_qp.base_accel_correction, 0.0)

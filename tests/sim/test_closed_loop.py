@@ -114,6 +114,28 @@ def test_holding_the_end_effector_in_world_quiets_the_hung_load(walking_start, s
     assert held.force_rmse_N < 0.7 * loose.force_rmse_N, (held.force_rmse_N, loose.force_rmse_N)
 
 
+def test_compensating_the_measured_base_acceleration_quiets_the_hung_load(walking_start, scene, robot):
+    """walking/5/20 (2 kg hung on the tool): with the arm compensating the base's observed
+    acceleration (tracker.ee_base_accel_observer_time_constant_s = 0.01 s; configured off,
+    docs/controller.md) instead of only the desired one, the trot's base bobbing reaches the
+    tool less: over the same 3 s the wrist sensor's force-magnitude error drops (0.82 → 0.47 N
+    over 10 s) and the EE moves no more."""
+    import dataclasses
+
+    from ctcs.control import default_controller_config
+
+    base = default_controller_config()
+    assert base.tracker.ee_base_accel_observer_time_constant_s == 0.0
+    on = dataclasses.replace(base, tracker=dataclasses.replace(
+        base.tracker, ee_base_accel_observer_time_constant_s=0.01))
+    on_r = _loop(walking_start, scene, robot, controller_config=on).run(3.0)
+    off_r = _loop(walking_start, scene, robot).run(3.0)
+    assert not on_r.fell and not off_r.fell
+    assert on_r.force_magnitude_rmse_N < 0.75 * off_r.force_magnitude_rmse_N, (
+        on_r.force_magnitude_rmse_N, off_r.force_magnitude_rmse_N)
+    assert on_r.ee_position_rmse_m < 1.05 * off_r.ee_position_rmse_m
+
+
 def test_a_safe_stop_keeps_a_failing_trot_up(failing_trot_start, scene, robot):
     """walking/5/60 on rail_0.22: the trot's first MPC solve fails. With the safe stop (the
     default) the robot stands at once, on a touchdown boundary, and stays up with the plate on

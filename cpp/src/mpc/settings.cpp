@@ -93,6 +93,7 @@ void require_configured(const TrackerSettings& s) {
                CTCS_FIELD(swing_kd_per_s),
                CTCS_FIELD(ee_kp_per_s2),
                CTCS_FIELD(ee_kd_per_s),
+               CTCS_FIELD(ee_base_accel_observer_time_constant_s),
                CTCS_FIELD(contact_kd_per_s),
                CTCS_FIELD(support_gap_kp_per_s2),
                CTCS_FIELD(support_normal_force_min_N),

@@ -48,6 +48,9 @@ constexpr double kEeErrorMaxM = 0.02;
 /// A swing lasts at least this long [s] (one that starts at its scheduled touchdown).
 constexpr double kSwingMinDurationS = 1e-3;
 constexpr double kEeVelocityErrorMaxMps = 0.2;
+/// The base-acceleration observer differences v only between ticks at most this far apart [s]
+/// (10 ticks at 500 Hz); after a longer gap it starts again from zero.
+constexpr double kObserverMaxGapS = 0.02;
 
 /// v indices of the joints from below the root joint down to frame f, in chain order (base → f).
 std::vector<int> chain_v_indices(const pinocchio::Model& model, pinocchio::FrameIndex f) {
@@ -131,6 +134,17 @@ struct Tracker::Impl {
   std::map<int, std::unique_ptr<QP>> qps;
   TrackingQpReport report;
 
+  // Base-acceleration observer (ee_base_accel_observer_time_constant_s): the last tick's time,
+  // base velocity and the base acceleration the arm assumed then (the desired one), and the
+  // low-passed correction (measured − assumed).
+  bool obs_valid = false;
+  double obs_t = 0.0;
+  Vector6d obs_v = Vector6d::Zero(), obs_assumed = Vector6d::Zero(), obs_correction = Vector6d::Zero();
+  void reset_observer() {
+    obs_valid = false;
+    obs_correction.setZero();
+  }
+
   Impl(const std::string& urdf, const TrackerSettings& settings);
   void set_support_frame();
   std::tuple<Vector3d, Vector3d, Vector3d> swing(int i, double t) const;
@@ -157,6 +171,8 @@ Tracker::Impl::Impl(const std::string& urdf, const TrackerSettings& settings) : 
                           s.joint_kp_per_s2, s.joint_kd_per_s, s.swing_kp_per_s2, s.swing_kd_per_s,
                           s.contact_kd_per_s, s.ee_kp_per_s2, s.ee_kd_per_s};
   for (double g : gains) require(std::isfinite(g) && g >= 0, "TrackerSettings: gains must be finite and >= 0");
+  require(std::isfinite(s.ee_base_accel_observer_time_constant_s) && s.ee_base_accel_observer_time_constant_s >= 0,
+          "TrackerSettings.ee_base_accel_observer_time_constant_s must be finite and >= 0");
   pinocchio::urdf::buildModel(urdf, pinocchio::JointModelFreeFlyer(), model);
   data = pinocchio::Data(model);
   nq = model.nq;
@@ -293,6 +309,7 @@ void Tracker::set_reference(const Reference& r) {
     p.p_nom[i] = pinocchio::updateFramePlacement(p.model, p.data, p.foot[i]).translation();
   p.has_ref = true;
   p.first_tick = true;
+  p.reset_observer();
 }
 
 void Tracker::set_plan(const Plan& plan) {
@@ -414,6 +431,27 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
   const VectorXd dq = pinocchio::difference(model, q, qp_);
   a_des.head<6>() += s.base_kp_per_s2 * dq.head<6>() + s.base_kd_per_s * (vp - v).head<6>();
   a_des.tail(kNumMotors) += s.joint_kp_per_s2 * dq.tail(kNumMotors) + s.joint_kd_per_s * (vp - v).tail(kNumMotors);
+  // The base acceleration the arm compensates: the desired one, plus (trot) the observed
+  // correction, measured (v differences between ticks) less what was assumed a tick earlier,
+  // low-passed; reset after a gap of more than kObserverMaxGapS or a new reference.
+  Vector6d base_correction = Vector6d::Zero();
+  const double tau_obs = s.ee_base_accel_observer_time_constant_s;
+  if (s.ee_world_feedback && tau_obs > 0 && p.has_ref && p.ref.gait.kind == GaitKind::kTrot) {
+    const double dt = t_s - p.obs_t;
+    if (p.obs_valid && dt > 0 && dt <= kObserverMaxGapS) {
+      const Vector6d raw = (v.head<6>() - p.obs_v) / dt - p.obs_assumed;
+      p.obs_correction += (dt / (tau_obs + dt)) * (raw - p.obs_correction);
+    } else {
+      p.obs_correction.setZero();
+    }
+    p.obs_valid = true;
+    p.obs_t = t_s;
+    p.obs_v = v.head<6>();
+    p.obs_assumed = a_des.head<6>();
+    base_correction = p.obs_correction;
+  } else {
+    p.reset_observer();
+  }
   if (s.ee_world_feedback) {
     // The arm's desired accelerations hold the end effector on its reference in world,
     // a_e = kp (p_e^d(t) − p_e) + kd (v_b^d − v_e), given the base's desired acceleration
@@ -429,7 +467,7 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
     const Eigen::Matrix<double, 7, 3> Jpinv = arm_damped_pinv(Jl, p.arm_cols, Ja);
     Eigen::Matrix<double, 7, 1> a_arm;
     for (int j = 0; j < 7; ++j) a_arm[j] = a_des[p.arm_cols[j]];
-    const Vector3d rhs = a_e - dJv_e - Jl.leftCols<6>() * a_des.head<6>() - Ja * a_arm;
+    const Vector3d rhs = a_e - dJv_e - Jl.leftCols<6>() * (a_des.head<6>() + base_correction) - Ja * a_arm;
     a_arm += Jpinv * rhs;  // = J⁺ (rhs + Ja a_arm) + (I − J⁺ Ja) a_arm
     for (int j = 0; j < 7; ++j) a_des[p.arm_cols[j]] = a_arm[j];
   }
@@ -590,6 +628,7 @@ MotorCommand Tracker::update(double t_s, const VectorXd& q, const VectorXd& v) {
   rep.tau = z.tail(kNumMotors);
   rep.ee_wrench = wp;
   rep.a_des = a_des;
+  rep.base_accel_correction = base_correction;
   rep.dynamics_residual = (A.topRows(nv) * z - b.head(nv)).cwiseAbs().maxCoeff();
   rep.contact_residual = n_eq > nv ? (A.bottomRows(n_eq - nv) * z - b.tail(n_eq - nv)).cwiseAbs().maxCoeff() : 0.0;
   const VectorXd cz = C * z;

@@ -168,6 +168,7 @@ class TrackerConfig:
     ee_world_feedback: bool
     ee_kp_per_s2: float
     ee_kd_per_s: float
+    ee_base_accel_observer_time_constant_s: float
     contact_kd_per_s: float
     support_gap_kp_per_s2: float
     support_normal_force_control: bool

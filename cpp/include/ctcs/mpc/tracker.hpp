@@ -29,6 +29,9 @@ struct TrackingQpReport {
   Eigen::VectorXd tau;            ///< (19,) joint torques [N·m] (= tau_ff)
   Eigen::VectorXd ee_wrench;      ///< (6,) EE wrench used (the plan's, applied TO the EE) [N, N·m]
   Eigen::VectorXd a_des;          ///< (nv,) desired acceleration (plan + feedback)
+  /// (6,) the observed correction added to the base acceleration the arm compensates
+  /// (TrackerSettings::ee_base_accel_observer_time_constant_s; zero when off) [m/s², rad/s²]
+  Eigen::VectorXd base_accel_correction = Eigen::VectorXd::Zero(6);
   double dynamics_residual = 0.0;   ///< max |M a + b − Sᵀτ − Σ Jᵀf − J_eᵀ w_e| [N, N·m]
   double contact_residual = 0.0;    ///< max |J a + J̇ v + k_d J v| over stance contacts [m/s²]
   double friction_violation = 0.0;  ///< max pyramid / normal-bound violation [N]

@@ -212,6 +212,12 @@ struct TrackerSettings {
   bool ee_world_feedback = false;
   double ee_kp_per_s2 = kUnset;
   double ee_kd_per_s = kUnset;
+  /// Trot gaits, with ee_world_feedback: the base acceleration the arm compensates is the
+  /// desired one plus an observed correction, the base's measured acceleration (differences of
+  /// v) less the one assumed a tick earlier, low-passed with this time constant [s] (0: off).
+  /// In a two-foot stance the base's acceleration is not the desired one (it bobs at the gait
+  /// frequency); in a four-foot stand it is, and there the correction only adds noise.
+  double ee_base_accel_observer_time_constant_s = kUnset;
   double contact_kd_per_s = kUnset;         ///< stance feet: J a + J̇ v = −kd J v
   double support_gap_kp_per_s2 = kUnset;   ///< plate normal row: n·a_c = −kd n·v_c − kp d (d: distance to the plane)
   /// Plate normal direction force-controlled (n·λ = max(n·λ_plan, support_normal_force_min_N),
