@@ -531,7 +531,7 @@ class OnboardProcess:
                 "iterations_median": float(np.median(iters)) if len(iters) else None,
                 "last_plan_status": st.last_plan_status,
                 # share of its friction pyramid the plans ask of their most-used stance foot
-                # (1: on the edge, a slip is likely; ControllerStats.foot_friction_use)
+                # (1: on the edge, a foot may slip; ControllerStats.foot_friction_use)
                 "foot_friction_use_last": float(use[-1]) if len(use) else None,
                 "foot_friction_use_max": float(use.max()) if len(use) else None,
             },
