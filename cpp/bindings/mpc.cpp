@@ -145,6 +145,8 @@ void bind_mpc(py::module_& m) {
       .def_readonly("v", &Plan::v, "(N+1, nv)")
       .def_readonly("u", &Plan::u, "(N, 19) quasi-static joint torques [N·m]")
       .def_readonly("foot_forces", &Plan::foot_forces, "(N, 12) world forces on FL, FR, RL, RR [N]")
+      .def_readonly("foot_friction_use", &Plan::foot_friction_use,
+                    "share of its friction pyramid interval 0 asks of its most-used stance foot")
       .def_readonly("support_force", &Plan::support_force, "(N, 3) world force on the plate point [N]")
       .def_readonly("ee_wrench", &Plan::ee_wrench, "(N, 6) wrench applied TO the EE [N, N·m]")
       .def_readonly("stance", &Plan::stance, "(N+1, 4) stance flags FL, FR, RL, RR")

@@ -115,7 +115,6 @@ def test_a_stance_the_lps_certify_on_the_feet_alone_is_planned_still(robot, make
     import ctcs
     from ctcs.capability.evaluator import ExactEvaluator
     from ctcs.control import reference_from_task
-    from ctcs.control.controller import foot_friction_use
     from ctcs.scene import load_scene
     from ctcs.task import preset
 
@@ -137,7 +136,7 @@ def test_a_stance_the_lps_certify_on_the_feet_alone_is_planned_still(robot, make
     mu = scene.ground_mu / math.sqrt(2.0)
     use = np.abs(F[:, :, :2]).max(axis=2) / (mu * F[:, :, 2])  # share of the pyramid, per axis
     assert (use > 1.0 - settings.foot_force_min_N / F[:, :, 2] + 0.05).any()
-    assert foot_friction_use(plan, mu) > 0.99  # the controller's statistic: on the edge
+    assert plan.foot_friction_use == pytest.approx(use[0].max(), rel=1e-12) and plan.foot_friction_use > 0.99
     res = plan_residuals(robot, plan, ref, settings)
     assert res["friction"] < ROW_TOL and res["normal_bounds"] < ROW_TOL
 

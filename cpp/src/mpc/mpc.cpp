@@ -1024,6 +1024,13 @@ Plan Mpc::Impl::make_plan(const VectorXd& x) {
     p.ee_wrench.row(k).head<3>() = knots[k].F[kEe].transpose();
     p.ee_wrench.row(k).tail<3>() = knots[k].Me.transpose();
   }
+  const double mu_axis = G_foot(0, 0);  // the pyramid's half-width μ_g/√2 per axis
+  for (int i = 0; i < kNumFeet; ++i) {
+    if (!stance[0][i]) continue;
+    const Vector3d& f = knots[0].F[i];
+    p.foot_friction_use = std::max(p.foot_friction_use,
+                                   std::max(std::abs(f.x()), std::abs(f.y())) / (mu_axis * std::max(f.z(), 1e-9)));
+  }
   return p;
 }
 

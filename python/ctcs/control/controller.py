@@ -74,27 +74,17 @@ class ControllerStats:
     solve_cpu_times_s: tuple[float, ...]     #: CPU time of the solving thread, same solves [s]
     iterations: tuple[int, ...]              #: Ipopt iterations, same solves
     last_plan_status: str
-    #: same solves: the share of the friction pyramid (μ_g/√2 per axis, the LPs' and the MPC's)
-    #: that the fresh plan's first interval asks of its most-used stance foot,
-    #: max(|f_x|, |f_y|)/(μ_g/√2 · f_z) (1: on the pyramid's edge, whose corners are on the
-    #: Coulomb cone: any force error slips the foot); NaN for a solve without a fresh plan
+    #: same solves: the fresh plan's ``Plan.foot_friction_use``, the share of the friction
+    #: pyramid (μ_g/√2 per axis, the LPs' and the MPC's) that its first interval asks of its
+    #: most-used stance foot, max(|f_x|, |f_y|)/(μ_g/√2 · f_z) (1: on the pyramid's edge, whose
+    #: corners are on the Coulomb cone: any force error slips the foot); NaN for a solve without
+    #: a fresh plan
     foot_friction_use: tuple[float, ...] = ()
 
 
 #: A plan that asks a stance foot for this share of its friction pyramid or more has it on the
-#: pyramid's edge, whose corners lie on the Coulomb cone (:func:`foot_friction_use`).
+#: pyramid's edge, whose corners lie on the Coulomb cone (``Plan.foot_friction_use``).
 FRICTION_EDGE = 0.99
-
-
-def foot_friction_use(plan: Any, mu_axis: float) -> float:
-    """max over the stance feet of max(|f_x|, |f_y|) / (mu_axis · f_z) in the plan's first
-    interval (mu_axis: the pyramid's half-width μ_g/√2); 0 with no stance foot."""
-    f = np.asarray(plan.foot_forces, dtype=float)[0].reshape(4, 3)
-    stance = np.asarray(plan.stance, dtype=bool)[0]
-    if not stance.any():
-        return 0.0
-    fs = f[stance]
-    return float(np.max(np.max(np.abs(fs[:, :2]), axis=1) / (mu_axis * np.maximum(fs[:, 2], 1e-9))))
 
 
 class Controller:
@@ -113,9 +103,7 @@ class Controller:
         self.config = config if config is not None else default_controller_config()
         self.robot = robot if robot is not None else load_robot()
         urdf = str(self.robot.urdf_path)
-        mpc_settings = self.config.mpc_settings(self.robot, ground_mu)
-        self._foot_mu = mpc_settings.mu_ground / math.sqrt(2.0)  # the pyramid's half-width per axis
-        self.mpc = _core.mpc.Mpc(urdf, mpc_settings)
+        self.mpc = _core.mpc.Mpc(urdf, self.config.mpc_settings(self.robot, ground_mu))
         self.tracker = _core.mpc.Tracker(urdf, self.config.tracker_settings(self.robot, ground_mu))
         self._lock = threading.Lock()
         self._pending: Any | None = None   # plan handed over by the worker
@@ -308,7 +296,7 @@ class Controller:
         self._times.append(plan.solve_time_s)
         self._cpu.append(cpu_s)
         self._iters.append(plan.iterations)
-        use = foot_friction_use(plan, self._foot_mu) if plan.fresh else math.nan
+        use = plan.foot_friction_use if plan.fresh else math.nan
         self._friction_use.append(use)
         if use >= FRICTION_EDGE and not self._friction_edge_logged:
             self._friction_edge_logged = True

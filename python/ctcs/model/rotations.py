@@ -58,3 +58,11 @@ def matrix_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
     n = math.sqrt(sum(c * c for c in q))
     sign = 1.0 if q[3] >= 0 else -1.0
     return np.array([sign * c / n for c in q])
+
+
+def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
+    """(roll, pitch, yaw) [rad] with R = Rz(yaw) Ry(pitch) Rx(roll) (the inverse of
+    :func:`rpy_to_matrix`; pitch in [−π/2, π/2])."""
+    return np.array([math.atan2(R[2, 1], R[2, 2]),
+                     math.asin(max(-1.0, min(1.0, -R[2, 0]))),
+                     math.atan2(R[1, 0], R[0, 0])])

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from ctcs.model.rotations import quat_xyzw_to_matrix, rpy_from_matrix
+
 
 @dataclass(frozen=True)
 class StanceMismatch:
@@ -46,8 +48,7 @@ def stance_mismatch(robot: Any, surface: Any | None, q_now: np.ndarray,
 def stance_summary(q_sel: np.ndarray, surface_name: str | None) -> str:
     """Where the selected stance q_sel (nq,) puts the robot, for an operator bringing it there:
     base x, y [m] and yaw [deg] in the scene's world frame, and the support."""
-    x, y, z, w = (float(c) for c in q_sel[3:7])
-    yaw_deg = np.degrees(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    yaw_deg = np.degrees(rpy_from_matrix(quat_xyzw_to_matrix(np.asarray(q_sel[3:7], dtype=float)))[2])
     where = f"on {surface_name}" if surface_name is not None else "on the ground only"
     return (f"the selected stance has the base at x = {q_sel[0]:.3f} m, y = {q_sel[1]:.3f} m, "
             f"yaw {yaw_deg:.1f} deg, {where}")

@@ -50,6 +50,7 @@ import pinocchio as pin
 from ctcs.model import GO2_WIRE_ORDER, RobotModel
 from ctcs.model.conventions import qpos_mj_to_pin
 from ctcs.model.joint_order import NERO_JOINTS
+from ctcs.model.rotations import rpy_from_matrix
 from ctcs.twin.model import TwinModel
 from firmware_bridge.codecs.unitree_go import (
     MOTOR_MODE_SERVO,
@@ -217,14 +218,6 @@ def go2_motor_law(cmd: Go2MotorCommand, q: np.ndarray, dq: np.ndarray,
     tau = cmd.kp * (cmd.q - q) + cmd.kd * (cmd.dq - dq) + cmd.tau
     tau = np.clip(tau, -torque_limit_Nm, torque_limit_Nm)
     return np.where(cmd.mode == MOTOR_MODE_SERVO, tau, 0.0)
-
-
-def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
-    """(roll, pitch, yaw) [rad] with R = Rz(yaw) Ry(pitch) Rx(roll) (the inverse of
-    :func:`ctcs.model.rotations.rpy_to_matrix`; pitch in [−π/2, π/2])."""
-    return np.array([math.atan2(R[2, 1], R[2, 2]),
-                     math.asin(max(-1.0, min(1.0, -R[2, 0]))),
-                     math.atan2(R[1, 0], R[0, 0])])
 
 
 class Go2Firmware:

@@ -176,6 +176,9 @@ struct Plan {
   Eigen::MatrixXd support_force;  ///< (N, 3) world force on the plate contact point [N]
   Eigen::MatrixXd ee_wrench;      ///< (N, 6) wrench applied TO the EE [N, N·m]
   Eigen::MatrixXi stance;         ///< (N+1, 4) stance flags (1 = stance) FL, FR, RL, RR
+  /// Share of its friction pyramid that interval 0 asks of its most-used stance foot,
+  /// max(|f_x|, |f_y|) / (μ_g/√2 · f_z) (1: on the pyramid's edge; 0: no stance foot)
+  double foot_friction_use = 0.0;
   // Statistics of the solve attempt that returned this object.
   double solve_time_s = 0.0;
   int iterations = 0;
