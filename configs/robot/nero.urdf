@@ -9,6 +9,9 @@
   * link7 inertia: published as negligible, set to 1e-7 kg·m² (ESTIMATED);
   * flange_link inertia: a 0.0477 kg disc of radius 0.03 m, 0.01 m thick (ESTIMATED);
   * joint speed limits: no public figure, 3 rad/s on every joint (ESTIMATED);
+  * collision geometry: no public figure; a cylinder of radius 0.04 m along the upper arm
+    (link2, shoulder to elbow) and the forearm (link4, elbow to wrist), used only for the
+    candidates' clearance from the scene's solids (ESTIMATED);
   * torque limits: MIT-mode ranges of firmware <= 1.10 (J1-J2 24 N·m, J3-J4 18 N·m,
     J5-J7 8 N·m), taken as the continuous drive limits (ESTIMATED as continuous).
   Units: metres, radians, kilograms, kg·m², N·m, rad/s.
@@ -53,6 +56,11 @@
       <mass value="0.69382"/>
       <inertia ixx="0.0020109" ixy="0" ixz="0" iyy="0.00063544" iyz="0" izz="0.0018194"/>
     </inertial>
+    <!-- ESTIMATED: clearance only (not in the dynamics, not in the twin) -->
+    <collision>
+      <origin xyz="0 -0.155 0" rpy="1.5707963 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.31"/></geometry>
+    </collision>
   </link>
 
   <joint name="nero_joint3" type="revolute">
@@ -85,6 +93,11 @@
       <mass value="0.48451"/>
       <inertia ixx="0.00050387" ixy="0" ixz="0" iyy="0.00023502" iyz="0" izz="0.00040150"/>
     </inertial>
+    <!-- ESTIMATED: clearance only (not in the dynamics, not in the twin) -->
+    <collision>
+      <origin xyz="0 -0.135005 0" rpy="1.5707963 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.27001"/></geometry>
+    </collision>
   </link>
 
   <joint name="nero_joint5" type="revolute">

@@ -15,6 +15,14 @@ layout:
   length_m: 5.0
   stance_x_m: 1.5              # x of every lane's nominal stance point (support frame origin)
 
+# The bodies behind the faces (ctcs.scene, "Solids"): the twin collides with them and the
+# candidates keep the robot's links clear of them (configs/ctcs.yaml, candidates.clearance_m).
+solids:
+  wall_thickness_m: 0.10         # wall slab behind its face
+  table_top_thickness_m: 0.03    # table top slab under its top face
+  table_pedestal_setback_m: 0.25 # a table's pedestal starts this far behind its near edge
+                                 # (the left feet, ~1 cm past the near edge, fit under the top)
+
 # offset_m: distance along +y from the lane's stance point to the surface (the wall face,
 # the rail face, or the table's near edge) [m]. The plate's outer face is 0.20 m from the
 # trunk centre line and the left feet reach y ≈ 0.19 m, so vertical faces sit at 0.20 m and
@@ -36,7 +44,7 @@ surfaces:
     lane_y_m: 1.0
     offset_m: 0.175
     height_m: 0.20
-    depth_m: 0.60              # usable top from the near edge, along +y
+    depth_m: 0.50              # usable top from the near edge, along +y (the next lane's right feet stand 0.1 m beyond the far edge)
     mu_static: 0.6
     mu_kinetic: 0.35
     robot_point: plate_edge
@@ -56,7 +64,7 @@ surfaces:
     lane_y_m: 2.0
     offset_m: 0.175
     height_m: 0.24
-    depth_m: 0.60
+    depth_m: 0.50
     mu_static: 0.6
     mu_kinetic: 0.35
     robot_point: plate_edge
@@ -76,7 +84,7 @@ surfaces:
     lane_y_m: 3.0
     offset_m: 0.175
     height_m: 0.28
-    depth_m: 0.60
+    depth_m: 0.50
     mu_static: 0.6
     mu_kinetic: 0.35
     robot_point: plate_edge
@@ -96,7 +104,7 @@ surfaces:
     lane_y_m: 4.0
     offset_m: 0.175
     height_m: 0.32
-    depth_m: 0.60
+    depth_m: 0.50
     mu_static: 0.6
     mu_kinetic: 0.35
     robot_point: plate_edge

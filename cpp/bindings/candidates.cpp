@@ -92,32 +92,62 @@ void bind_candidates(py::module_& m) {
       .def_readwrite("foot_radius_m", &RealizerSettings::foot_radius_m)
       .def_readwrite("leg_extension_max", &RealizerSettings::leg_extension_max)
       .def_readwrite("arm_limit_margin_rad", &RealizerSettings::arm_limit_margin_rad)
+      .def_readwrite("clearance_m", &RealizerSettings::clearance_m,
+                     "least separation of a link box from a scene solid [m]")
       .def_readwrite("c1_tol_m", &RealizerSettings::c1_tol_m)
       .def_readwrite("tangent_tol", &RealizerSettings::tangent_tol)
       .def_readwrite("check_tol_m", &RealizerSettings::check_tol_m)
       .def_readwrite("arm", &RealizerSettings::arm);
+
+  py::class_<LinkBoxSpec>(c, "LinkBoxSpec", "A link box fixed in a model frame (clearance.hpp)")
+      .def(py::init<>())
+      .def_readwrite("frame", &LinkBoxSpec::frame)
+      .def_readwrite("centre_m", &LinkBoxSpec::centre_m, "centre in the frame (3,) [m]")
+      .def_readwrite("axes", &LinkBoxSpec::axes, "axes in the frame (3, 3), columns, a rotation")
+      .def_readwrite("half_extents_m", &LinkBoxSpec::half_extents_m, "(3,) [m]");
+  py::class_<SolidSpec>(c, "SolidSpec", "A scene solid: a world axis-aligned box (clearance.hpp)")
+      .def(py::init<>())
+      .def_readwrite("name", &SolidSpec::name)
+      .def_readwrite("lower_m", &SolidSpec::lower_m, "(3,) [m]")
+      .def_readwrite("upper_m", &SolidSpec::upper_m, "(3,) [m]");
+  py::class_<ClearanceSpec>(c, "ClearanceSpec", "Link boxes and scene solids of the clearance filter")
+      .def(py::init<>())
+      .def_readwrite("links", &ClearanceSpec::links)
+      .def_readwrite("solids", &ClearanceSpec::solids);
+  c.def(
+      "box_separation_m",
+      [](const Eigen::Vector3d& centre, const Eigen::Matrix3d& axes, const Eigen::Vector3d& half,
+         const Eigen::Vector3d& lower, const Eigen::Vector3d& upper) {
+        return box_separation_m(centre, axes, half, lower, upper);
+      },
+      py::arg("centre_m"), py::arg("axes"), py::arg("half_extents_m"), py::arg("lower_m"),
+      py::arg("upper_m"),
+      "separation [m] of an oriented box (world centre, axes columns, half extents) from the "
+      "axis-aligned box [lower, upper]: > 0 disjoint (a lower bound of the distance), else "
+      "minus the least overlap along the 15 separating axes");
 
   py::class_<Realizer>(c, "Realizer",
                        "Batch realization q(θ) and sensitivity on the composite robot; const "
                        "after construction, safe to call from several Python threads")
       .def(py::init([](const std::string& urdf_path, const Eigen::VectorXd& q_nominal,
                        std::vector<SurfaceSpec> surfaces, const RealizerSettings& settings,
-                       std::vector<std::string> foot_frames, const std::string& ee_frame) {
+                       std::vector<std::string> foot_frames, const std::string& ee_frame,
+                       const ClearanceSpec& clearance) {
              ctcs::model::RobotModel robot(urdf_path);
              FrameNames frames;
              frames.feet = std::move(foot_frames);
              frames.ee = ee_frame;
              try {
                return new Realizer(robot.model(), q_nominal, std::move(surfaces), settings,
-                                   frames);
+                                   frames, clearance);
              } catch (const std::invalid_argument& e) {
                throw py::value_error(e.what());
              }
            }),
            py::arg("urdf_path"), py::arg("q_nominal"), py::arg("surfaces"), py::arg("settings"),
-           py::arg("foot_frames"), py::arg("ee_frame"),
+           py::arg("foot_frames"), py::arg("ee_frame"), py::arg("clearance"),
            "urdf_path: composite URDF (free-flyer root); q_nominal (nq,): the nominal stand; "
-           "foot_frames: FL, FR, RL, RR")
+           "foot_frames: FL, FR, RL, RR; clearance: link boxes and scene solids")
       .def_property_readonly("num_surfaces", &Realizer::num_surfaces)
       .def_property_readonly("nq", [](const Realizer& r) { return r.model().nq; })
       .def_property_readonly("nv", [](const Realizer& r) { return r.model().nv; })
@@ -171,6 +201,28 @@ void bind_candidates(py::module_& m) {
           py::arg("q"), py::arg("surface_index"), py::arg("threads") = 2,
           "q (N, nq) given configurations, surface_index (N,) → reason (N,) uint8 into "
           "REASON_NAMES (0: q is a candidate on that surface; Realizer::check)")
+      .def(
+          "link_clearance",
+          [](const Realizer& r, DArray q, int threads) {
+            const int nq = r.model().nq;
+            require(q.ndim() == 2 && q.shape(1) == nq,
+                    "q must have shape (N, " + std::to_string(nq) + ")");
+            require(threads >= 1, "threads must be >= 1");
+            const int n = static_cast<int>(q.shape(0));
+            const double* d = q.data();
+            for (py::ssize_t i = 0; i < q.size(); ++i)
+              require(std::isfinite(d[i]), "q contains NaN or inf (row " +
+                                               std::to_string(i / nq) + ")");
+            py::array_t<double> out(n);
+            {
+              py::gil_scoped_release release;
+              r.link_clearance_batch(q.data(), n, out.mutable_data(), threads);
+            }
+            return out;
+          },
+          py::arg("q"), py::arg("threads") = 2,
+          "q (N, nq) → (N,) least separation [m] of a link box from a scene solid (+inf "
+          "without either; negative: the least overlap)")
       .def(
           "sensitivity",
           [](const Realizer& r, DArray theta, IArray surface, int threads) {

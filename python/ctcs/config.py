@@ -81,6 +81,7 @@ class CandidateConfig:
     foot_dy_m: tuple[float, float]
     nominal_base_height_m: float
     leg_extension_max: float
+    clearance_m: float
     max_tries_factor: int
 
 

@@ -78,14 +78,17 @@ def test_core_realizer_rejects_a_bad_surface(robot):
     with pytest.raises(ValueError, match="unit vector"):
         _core.candidates.Realizer(str(robot.urdf_path), robot.nominal_stand, [s],
                                   realizer_settings(default_config(), robot),
-                                  list(robot.description.foot_frames), "ee")
+                                  list(robot.description.foot_frames), "ee",
+                                  _core.candidates.ClearanceSpec())
 
 
-def test_core_realizer_rejects_unset_settings(robot):
+@pytest.mark.parametrize("field", ["leg_extension_max", "clearance_m"])
+def test_core_realizer_rejects_unset_settings(robot, field):
     """The C++ struct carries no values of its own: left unset, the realizer refuses it."""
     settings = realizer_settings(default_config(), robot)
-    settings.leg_extension_max = _core.candidates.RealizerSettings().leg_extension_max
-    assert np.isnan(settings.leg_extension_max)
-    with pytest.raises(ValueError, match="leg_extension_max"):
+    setattr(settings, field, getattr(_core.candidates.RealizerSettings(), field))
+    assert np.isnan(getattr(settings, field))
+    with pytest.raises(ValueError, match=field):
         _core.candidates.Realizer(str(robot.urdf_path), robot.nominal_stand, [],
-                                  settings, list(robot.description.foot_frames), "ee")
+                                  settings, list(robot.description.foot_frames), "ee",
+                                  _core.candidates.ClearanceSpec())

@@ -169,7 +169,8 @@ def test_walking_skips_surfaces_not_tangent_to_the_velocity(scene):
     from ctcs.candidates import generate_candidates
     from ctcs.task import TaskSpec
 
-    task = TaskSpec(mode="walking", ee_wrench=[0.0] * 6, base_velocity_mps=[0.1, 0.05, 0.0])
+    # 0.03 m/s across the table: its plate edge stays on the 0.5 m deep top over the 10 s walk
+    task = TaskSpec(mode="walking", ee_wrench=[0.0] * 6, base_velocity_mps=[0.1, 0.03, 0.0])
     cs = generate_candidates(task, scene, per_surface=20, surfaces=["wall", "table_0.20"])
     assert "not tangent" in cs.counts["wall"].skipped
     assert cs.counts["wall"].accepted == 0 and cs.counts["wall"].generated == 0

@@ -107,11 +107,12 @@ def test_plan_satisfies_dynamics_and_constraints(robot, q_balanced, make_mpc, cf
 
 
 def test_a_stance_the_lps_certify_on_the_feet_alone_is_planned_still(robot, make_mpc, cfg):
-    """paper/sticking/3/60 (60 N pulling the tool away from table_0.20): the selected stance
-    holds on its feet alone (ground-only T1 of the LPs, with the whole friction pyramid from
-    f_min up). From rest there, the MPC plans it still, with feet at the edge of that pyramid
-    where the load is light: friction the former per-generator bounds (f_min/4 ≤ β) cut off,
-    under which this plan rolled the base at 0.6 rad/s from its first knot."""
+    """paper/sticking/3/60 (60 N pulling the tool away from its support, the wall): the selected
+    stance holds on its feet alone (ground-only T1 of the LPs, with the whole friction pyramid
+    from f_min up). From rest there, the MPC plans it still, with feet at the edge of that
+    pyramid where the load is light: friction the former per-generator bounds (f_min/4 ≤ β) cut
+    off (under them the table_0.20 stance this preset selected before the clearance filter
+    rolled the base at 0.6 rad/s from its first knot)."""
     import ctcs
     from ctcs.capability.evaluator import ExactEvaluator
     from ctcs.control import reference_from_task
@@ -121,7 +122,7 @@ def test_a_stance_the_lps_certify_on_the_feet_alone_is_planned_still(robot, make
     scene = load_scene()
     task = preset("paper/sticking/3/60")
     sel = ctcs.select(task, scene=scene, candidates_per_surface=200, seed=0)
-    assert sel.certified and sel.surface == "table_0.20"
+    assert sel.certified
     q = np.asarray(sel.q, dtype=float)
     si = scene.names.index(sel.surface)
     ev = ExactEvaluator(robot, scene)

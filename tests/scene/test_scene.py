@@ -59,6 +59,28 @@ def test_contains_and_frozen():
         wall.mu_static = 2.0  # type: ignore[misc]
 
 
+def test_solids_lie_behind_their_faces():
+    """Each surface's body: its face is a face of its first box, the box lies on the far side
+    of the face (away from the robot), and nothing of it is in front of the plane."""
+    sc = load_scene()
+    for surf in sc.surfaces:
+        (lo, hi), *rest = surf.solids_m
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                            for z in (lo[2], hi[2])])
+        d = [surf.signed_distance_m(c) for c in corners]
+        assert max(d) == pytest.approx(0.0, abs=1e-12) and min(d) < -0.02
+        for v in surf.polygon_m:  # the usable region is on the box's face
+            assert np.all(v >= lo - 1e-12) and np.all(v <= hi + 1e-12)
+        if surf.kind == "horizontal_top":
+            (plo, phi), = rest   # the pedestal: under the top, set back from the near edge
+            assert phi[2] == pytest.approx(lo[2]) and plo[2] == 0.0
+            assert plo[1] - lo[1] == pytest.approx(0.25)
+        else:
+            assert rest == []
+    wall = sc.surface("wall")
+    assert wall.solids_m[0][0][2] == 0.0 and wall.solids_m[0][1][1] - 0.2 == pytest.approx(0.10)
+
+
 def test_unknown_surface_name():
     with pytest.raises(KeyError, match="unknown surface 'nope'"):
         load_scene().surface("nope")
@@ -87,6 +109,9 @@ def _write(tmp_path, mutate):
     (lambda r: r["ground"].pop("mu"), r"ground\.mu: missing key"),
     (lambda r: r["layout"].__setitem__("stance_x_m", 9.0), r"layout\.stance_x_m"),
     (lambda r: r.__setitem__("schema", "ctcs.scene/9"), r"schema: unsupported"),
+    (lambda r: r.pop("solids"), r"scene\.solids: missing key"),
+    (lambda r: r["solids"].__setitem__("wall_thickness_m", 0.0), r"solids\.wall_thickness_m: must be > 0"),
+    (lambda r: r["solids"].__setitem__("table_legs_m", 0.1), r"solids: unknown key"),
 ])
 def test_bad_scene_names_the_key(tmp_path, mutate, needle):
     with pytest.raises(SceneError, match=needle):

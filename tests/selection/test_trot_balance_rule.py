@@ -17,10 +17,10 @@ PER_SURFACE = 60
 
 
 def test_the_rule_skips_an_unbalanced_optimum(evaluator):
-    """walking/8/60 (60 N pulling the tool back): Exhaustive's optimum cannot balance its trot
-    phases; with the rule, the next candidates in J order are checked and a balanced one, of
-    lower J, is selected."""
-    task = preset("paper/walking/8/60")
+    """walking/12/60 (60 N pulling the tool back, up and away from the support): Exhaustive's
+    optimum (on the wall) cannot balance its trot phases; with the rule, the next candidates in
+    J order are checked and a balanced one, of lower J, is selected."""
+    task = preset("paper/walking/12/60")
     names = evaluator.scene.names
     off = select(task, evaluator.scene, "exhaustive", PER_SURFACE, 0, evaluator=evaluator,
                  trot_balance=False)

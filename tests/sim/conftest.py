@@ -48,6 +48,6 @@ def wall_walk_70_start(scene):
 
 @pytest.fixture(scope="session")
 def table_pull_start(scene):
-    """(task, q, surface) for paper/sticking/3/50 (50 N pulling the EE away from the support;
-    selected on a table)."""
-    return _start("paper/sticking/3/50", scene)
+    """(task, q, surface) for paper/sticking/12/50 (50 N pulling the EE back, up and away from
+    the support; selected on table_0.20)."""
+    return _start("paper/sticking/12/50", scene)

@@ -50,9 +50,10 @@ def test_sticking_holds_the_end_effector_under_load(sticking_start, scene, robot
 
 
 def test_table_stance_holds_a_sideways_pull(table_pull_start, scene, robot):
-    """50 N pulling the EE away from the table (paper/sticking/3/50): the plate carries part of
-    the pull on the table top by static friction (μ_s 0.6). Planned inside the friction margin
-    it holds; planned at the cone's edge (margin 1) the plate slid 16 mm in 4 s."""
+    """50 N pulling the EE away from the table (paper/sticking/12/50): the plate carries part of
+    the pull on the table top by static friction (μ_s 0.6), planned inside the friction margin,
+    and holds. (The table stance sticking/3/50 selected before the clearance filter slid 16 mm
+    in 4 s when planned at the cone's edge, margin 1; this one holds either way.)"""
     from ctcs.control import default_controller_config
 
     task, q, surface = table_pull_start

@@ -44,7 +44,8 @@ bool Realizer::Surface::contains(const Eigen::Vector3d& p) const {
 }
 
 Realizer::Realizer(pinocchio::Model model, const Eigen::VectorXd& q_nominal,
-                   std::vector<SurfaceSpec> surfaces, RealizerSettings settings, FrameNames frames)
+                   std::vector<SurfaceSpec> surfaces, RealizerSettings settings, FrameNames frames,
+                   const ClearanceSpec& clearance)
     : model_(std::move(model)), settings_(settings) {
   require(model_.njoints > 1 && model_.joints[1].shortname() == "JointModelFreeFlyer",
           "the model's root joint must be a free flyer");
@@ -59,12 +60,31 @@ Realizer::Realizer(pinocchio::Model model, const Eigen::VectorXd& q_nominal,
           "RealizerSettings.arm_limit_margin_rad must be finite and >= 0 (set from configs/ctcs.yaml, candidates)");
   require(settings_.check_tol_m >= 0 && std::isfinite(settings_.check_tol_m),
           "check_tol_m must be finite and >= 0");
+  require(settings_.clearance_m >= 0 && std::isfinite(settings_.clearance_m),
+          "RealizerSettings.clearance_m must be finite and >= 0 (set from configs/ctcs.yaml, candidates)");
   require(frames.feet.size() == kNumFeet, "expected 4 foot frames (FL, FR, RL, RR)");
   auto frame_id = [&](const std::string& name) {
     require(model_.existFrame(name), "unknown frame '" + name + "'");
     return model_.getFrameId(name);
   };
   for (const auto& f : frames.feet) legs_.push_back(LegGeometry::from_model(model_, frame_id(f)));
+  for (const LinkBoxSpec& b : clearance.links) {
+    const std::string where = "link box on '" + b.frame + "': ";
+    const pinocchio::Frame& f = model_.frames[frame_id(b.frame)];
+    require(b.centre_m.allFinite() && b.half_extents_m.allFinite() &&
+                (b.half_extents_m.array() >= 0).all(),
+            where + "centre and half extents must be finite, half extents >= 0");
+    require((b.axes.transpose() * b.axes - Eigen::Matrix3d::Identity()).norm() < 1e-9 &&
+                b.axes.determinant() > 0,
+            where + "axes must be a rotation");
+    link_boxes_.push_back({f.parentJoint, f.placement.act(b.centre_m),
+                           f.placement.rotation() * b.axes, b.half_extents_m});
+  }
+  for (const SolidSpec& s : clearance.solids)
+    require(s.lower_m.allFinite() && s.upper_m.allFinite() &&
+                (s.lower_m.array() <= s.upper_m.array()).all(),
+            "solid '" + s.name + "': lower_m <= upper_m, finite");
+  solids_ = clearance.solids;
   arm_ = ArmChain::from_model(model_, frame_id(frames.ee));
 
   // Nominal foothold offsets: the nominal stand's feet relative to its base, in the world xy
@@ -238,7 +258,38 @@ Reason Realizer::solve(const ThetaVector& th, int surface, Workspace& ws, Eigen:
         pinocchio::updateFramePlacement(model_, ws.data, legs_[i].foot_frame).translation();
     if ((f - foothold(s, th, i)).norm() > settings_.c1_tol_m) fail(Reason::kLegIk);
   }
+  if (link_clearance_m(ws.data) < settings_.clearance_m) fail(Reason::kClearance);
   return reason;
+}
+
+double Realizer::link_clearance_m(const pinocchio::Data& data) const {
+  double best = std::numeric_limits<double>::infinity();
+  for (const JointBox& b : link_boxes_) {
+    const pinocchio::SE3& M = data.oMi[b.joint];
+    const Eigen::Vector3d c = M.act(b.centre);
+    const Eigen::Matrix3d R = M.rotation() * b.axes;
+    const Eigen::Vector3d reach = R.cwiseAbs() * b.half;  // half size of the box's world AABB
+    for (const SolidSpec& s : solids_) {
+      // The AABBs' gap bounds the boxes' separation from below: skip what cannot be closer.
+      const double gap = std::max((s.lower_m - (c + reach)).maxCoeff(),
+                                  ((c - reach) - s.upper_m).maxCoeff());
+      if (gap >= best) continue;
+      best = std::min(best, box_separation_m(c, R, b.half, s.lower_m, s.upper_m));
+    }
+  }
+  return best;
+}
+
+void Realizer::link_clearance_batch(const double* q, int n, double* out, int threads) const {
+  require(n >= 0 && threads >= 1, "n must be >= 0 and threads >= 1");
+  const int nq = model_.nq;
+  const int W = std::max(1, std::min(threads, n));
+  std::vector<pinocchio::Data> data(W, pinocchio::Data(model_));
+  common::parallel_for(n, threads, [&](int w, int i) {
+    const Eigen::VectorXd qi = Eigen::Map<const Eigen::VectorXd>(q + static_cast<long>(i) * nq, nq);
+    pinocchio::forwardKinematics(model_, data[w], qi);
+    out[i] = link_clearance_m(data[w]);
+  });
 }
 
 Reason Realizer::realize(const ThetaVector& theta, int surface, Workspace& ws, Eigen::VectorXd& q,
@@ -336,6 +387,7 @@ Reason Realizer::check(const Eigen::VectorXd& q, int surface, Workspace& ws) con
                                   J);
   if (arm_singular(J.block<3, kArmDof>(0, arm_.idx_v), settings_.arm)) return Reason::kArmIk;
   if (!arm_within_margin(q)) return Reason::kArmLimits;
+  if (link_clearance_m(ws.data) < settings_.clearance_m) return Reason::kClearance;
   return Reason::kAccepted;
 }
 

@@ -21,6 +21,7 @@ from ctcs import _core
 from ctcs.candidates.theta import ARM, THETA_SIZE, theta_bounds
 from ctcs.config import Config, default_config
 from ctcs.model import RobotModel, load_robot
+from ctcs.model.clearance import robot_link_boxes
 from ctcs.model.joint_order import NERO_JOINTS
 from ctcs.scene import Scene, Surface, load_scene
 from ctcs.task import TaskSpec
@@ -77,7 +78,32 @@ def realizer_settings(config: Config, robot: RobotModel) -> _core.candidates.Rea
     s.foot_radius_m = robot.description.foot_radius_m
     s.leg_extension_max = config.candidates.leg_extension_max
     s.arm_limit_margin_rad = config.candidates.arm_limit_margin_rad
+    s.clearance_m = config.candidates.clearance_m
     return s
+
+
+def clearance_spec(robot: RobotModel, scene: Scene) -> _core.candidates.ClearanceSpec:
+    """The clearance filter's geometry: the robot's link boxes (:mod:`ctcs.model.clearance`)
+    and every solid of the scene (each surface's :attr:`Surface.solids_m`)."""
+    spec = _core.candidates.ClearanceSpec()
+    links = []
+    for b in robot_link_boxes(robot):
+        lb = _core.candidates.LinkBoxSpec()
+        lb.frame = b.frame
+        lb.centre_m = np.array(b.centre_m)
+        lb.axes = np.array(b.axes)
+        lb.half_extents_m = np.array(b.half_extents_m)
+        links.append(lb)
+    solids = []
+    for s in scene.surfaces:
+        for k, (lo, hi) in enumerate(s.solids_m):
+            sp = _core.candidates.SolidSpec()
+            sp.name = s.name if k == 0 else f"{s.name}_{k}"
+            sp.lower_m, sp.upper_m = lo, hi
+            solids.append(sp)
+    spec.links = links
+    spec.solids = solids
+    return spec
 
 
 def _surface_spec(surface: Surface, task: TaskSpec, config: Config) -> _core.candidates.SurfaceSpec:
@@ -153,7 +179,8 @@ class CandidateRealizer:
             str(self.robot.urdf_path), self.robot.nominal_stand,
             [_surface_spec(s, task, self.config) for s in self.surfaces],
             realizer_settings(self.config, self.robot),
-            list(self.robot.description.foot_frames), self.robot.model.frames[self.robot.ee_frame_id].name)
+            list(self.robot.description.foot_frames), self.robot.model.frames[self.robot.ee_frame_id].name,
+            clearance_spec(self.robot, self.scene))
         iq = np.array([self.robot.q_index(j) for j in NERO_JOINTS])
         self._arm_nominal = self.robot.nominal_stand[iq]
         self._arm_lower = self.robot.model.lowerPositionLimit[iq]
@@ -241,6 +268,19 @@ class CandidateRealizer:
         si = self._surface_indices(surface_index, len(arr))
         reason = self._core.check(np.ascontiguousarray(arr), si, threads or default_threads())
         return reason[0] if single else reason
+
+    def link_clearance_m(self, q: np.ndarray, *, threads: int | None = None) -> np.ndarray:
+        """Least separation [m] of the robot's link boxes from the scene's solids at q (N, 26)
+        or (26,) → (N,) (or one): positive, a lower bound of the gap; negative, the least
+        overlap (``candidates.clearance_m`` is the filter's threshold)."""
+        arr = np.asarray(q, dtype=float)
+        single = arr.ndim == 1
+        arr = arr[None, :] if single else arr
+        if arr.ndim != 2 or arr.shape[1] != self.robot.nq or not np.all(np.isfinite(arr)):
+            raise CandidateError(f"q: expected finite (N, {self.robot.nq}) or ({self.robot.nq},), "
+                                 f"got shape {np.shape(q)}")
+        out = self._core.link_clearance(np.ascontiguousarray(arr), threads or default_threads())
+        return out[0] if single else out
 
     def sensitivity(self, theta: np.ndarray, surface_index, *, threads: int | None = None,
                     allow_failures: bool = False) -> np.ndarray:

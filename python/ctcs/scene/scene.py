@@ -14,6 +14,14 @@ Kinds (what the file gives → what is derived):
   ``depth_m`` deep; normal up.
 * ``horizontal_bar`` (rail): vertical face at ``offset_m``, ``face_height_m`` tall
   centred on ``height_m``; normal horizontal, toward the robot.
+
+Solids. Each surface is the face of a body the robot must not pass through:
+:attr:`Surface.solids_m` gives it as axis-aligned boxes, from the file's ``solids`` block
+(one set of sizes for the scene): a wall is a slab ``wall_thickness_m`` thick behind its face,
+from the ground to its top; a table is its top (``table_top_thickness_m`` thick, over the
+usable region) on a pedestal that starts ``table_pedestal_setback_m`` behind the near edge (the
+feet fit under the overhang); a rail is a bar of square section (``face_height_m``). The twin
+collides with these boxes and the candidates keep their links clear of them (docs/candidates.md).
 """
 
 from __future__ import annotations
@@ -31,6 +39,8 @@ from ctcs.paths import configs_dir
 
 SCENE_SCHEMA = "ctcs.scene/1"
 SURFACE_KINDS = ("vertical_plane", "horizontal_top", "horizontal_bar")
+#: Keys of the scene's ``solids`` block [m].
+SOLID_KEYS = ("wall_thickness_m", "table_top_thickness_m", "table_pedestal_setback_m")
 _KIND_KEYS = {
     "vertical_plane": ("bottom_m", "top_m"),
     "horizontal_top": ("height_m", "depth_m"),
@@ -64,6 +74,9 @@ class Surface:
     robot_point: str            #: "plate_face" or "plate_edge"
     stance_point_m: np.ndarray  #: support frame origin (3,) [m], on the ground
     params: dict[str, float]    #: the kind's size parameters from the file [m]
+    #: the body behind the face as axis-aligned boxes ((lower (3,), upper (3,)) [m], world):
+    #: the surface's own box first (wall slab, table top, rail bar), then a table's pedestal
+    solids_m: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
 
     @property
     def support_rotation(self) -> np.ndarray:
@@ -148,7 +161,36 @@ def _rect(centre: np.ndarray, u: np.ndarray, half_u: float, w: np.ndarray, half_
     return poly
 
 
-def _surface(raw: Any, i: int, layout: dict[str, float]) -> Surface:
+def _solids(kind: str, poly: np.ndarray, normal: np.ndarray, params: dict[str, float],
+            sizes: dict[str, float]) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """The surface's body as axis-aligned boxes (module docstring, "Solids")."""
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
+    if kind == "horizontal_top":
+        h = params["height_m"]
+        top = (np.array([lo[0], lo[1], h - sizes["table_top_thickness_m"]]),
+               np.array([hi[0], hi[1], h]))
+        pedestal = (np.array([lo[0], lo[1] + sizes["table_pedestal_setback_m"], 0.0]),
+                    np.array([hi[0], hi[1], h - sizes["table_top_thickness_m"]]))
+        boxes = [top] if pedestal[0][1] >= pedestal[1][1] else [top, pedestal]
+    else:  # the normal is −y (checked by the caller): the body lies at larger y than the face
+        axis = int(np.argmax(np.abs(normal)))
+        depth = (sizes["wall_thickness_m"] if kind == "vertical_plane" else params["face_height_m"])
+        face = float(poly[0, axis])
+        lo, hi = lo.copy(), hi.copy()
+        lo[axis], hi[axis] = sorted((face, face - math.copysign(depth, normal[axis])))
+        if kind == "vertical_plane":
+            lo[2] = 0.0
+        boxes = [(lo, hi)]
+    out = []
+    for a, b in boxes:
+        a, b = np.array(a, dtype=float), np.array(b, dtype=float)
+        a.setflags(write=False)
+        b.setflags(write=False)
+        out.append((a, b))
+    return tuple(out)
+
+
+def _surface(raw: Any, i: int, layout: dict[str, float], sizes: dict[str, float]) -> Surface:
     where = f"surfaces[{i}]"
     name = str(_req(raw, "name", where))
     where = f"surfaces[{i}] ({name})"
@@ -209,6 +251,7 @@ def _surface(raw: Any, i: int, layout: dict[str, float]) -> Surface:
         name=name, kind=kind, normal=_arr(n, (3,)), point_m=_arr(centre, (3,)),
         polygon_m=_arr(poly, (4, 3)), mu_static=mu_s, mu_kinetic=mu_k, robot_point=robot_point,
         stance_point_m=_arr([xs, lane_y, 0.0], (3,)), params=params,
+        solids_m=_solids(kind, poly, n, params, sizes),
     )
 
 
@@ -234,10 +277,15 @@ def load_scene(path: str | Path | None = None) -> Scene:
     layout = {k: _num(lay, k, "layout") for k in ("x_start_m", "length_m", "stance_x_m")}
     if layout["length_m"] <= 0:
         raise SceneError(f"layout.length_m: must be > 0, got {layout['length_m']}")
+    sol = _req(raw, "solids", "scene")
+    sizes = {k: _num(sol, k, "solids", positive=True) for k in SOLID_KEYS}
+    extra = set(sol) - set(SOLID_KEYS)
+    if extra:
+        raise SceneError(f"solids: unknown key(s) {sorted(extra)}")
     raw_surfaces = _req(raw, "surfaces", "scene")
     if not isinstance(raw_surfaces, list) or not raw_surfaces:
         raise SceneError("scene.surfaces: expected a non-empty list")
-    surfaces = tuple(_surface(s, i, layout) for i, s in enumerate(raw_surfaces))
+    surfaces = tuple(_surface(s, i, layout, sizes) for i, s in enumerate(raw_surfaces))
     names = [s.name for s in surfaces]
     dup = {n for n in names if names.count(n) > 1}
     if dup:

@@ -61,7 +61,7 @@ from ctcs.model.description import (
     PLATE_FACE_FRAME,
     PLATE_LINK,
 )
-from ctcs.scene import Scene, Surface, load_scene
+from ctcs.scene import Scene, load_scene
 
 log = logging.getLogger(__name__)
 
@@ -144,11 +144,6 @@ class TwinParams:
     noslip_iterations: int = 10
     trunk_box_m: tuple[float, float, float] = (0.3762, 0.0935, 0.114)  #: Go2 trunk (x, y, z)
     touch_margin_m: float = 0.004   #: foot touch-sensor sphere = foot radius + this [m]
-    wall_thickness_m: float = 0.10  #: wall box thickness behind its face [m]
-    #: table top slab thickness [m]: the top overhangs its pedestal so that the left feet
-    #: (which reach ~1 cm past the table's near edge) stand under it
-    table_slab_m: float = 0.03
-    table_pedestal_setback_m: float = 0.25  #: pedestal starts this far behind the near edge [m]
     ground_size_m: float = 12.0     #: half-extent of the (visual) ground plane [m]
     #: Domed contact pads (``plate_contact``): sphere radii [m]. The face pad's apex is
     #: plate_face (a 2 cm dome: the contact stays within r·tilt of the point); the edge pad's
@@ -434,37 +429,6 @@ def _strip_urdf(urdf_text: str) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def _surface_box(surface: Surface, params: TwinParams) -> tuple[np.ndarray, np.ndarray]:
-    """Collision box of a surface: centre (3,) [m] and half sizes (3,) [m], axis-aligned.
-
-    wall: a slab behind its face, from the ground to the top of the usable region;
-    table: the top slab (table_slab_m thick), near edge at the scene's edge (its pedestal
-    is added separately, set back so that the feet fit under the overhang);
-    rail: a bar of face_height_m square section at height_m, face at the scene's face."""
-    poly = surface.polygon_m
-    lo, hi = poly.min(axis=0), poly.max(axis=0)
-    n = surface.normal
-    if surface.kind == "horizontal_top":
-        if not np.allclose(n, [0.0, 0.0, 1.0]):
-            raise TwinBuildError(f"surface '{surface.name}': table normal must be +z")
-        h = surface.params["height_m"]
-        lo = np.array([lo[0], lo[1], h - params.table_slab_m])
-        hi = np.array([hi[0], hi[1], h])
-    else:
-        axis = int(np.argmax(np.abs(n)))
-        if axis == 2 or not np.isclose(abs(n[axis]), 1.0):
-            raise TwinBuildError(f"surface '{surface.name}': normal must be along world x or y")
-        depth = (params.wall_thickness_m if surface.kind == "vertical_plane"
-                 else surface.params["face_height_m"])
-        face = surface.point_m[axis]
-        behind = face - math.copysign(depth, n[axis])  # away from the robot
-        lo, hi = lo.copy(), hi.copy()
-        lo[axis], hi[axis] = min(face, behind), max(face, behind)
-        if surface.kind == "vertical_plane":
-            lo[2] = 0.0
-    return 0.5 * (lo + hi), 0.5 * (hi - lo)
-
-
 def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None, *,
                     support_friction: SupportFriction = "static",
                     timestep_s: float = TIMESTEP_S,
@@ -658,20 +622,18 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
     colours = {"vertical_plane": (0.7, 0.7, 0.75, 1.0), "horizontal_top": (0.55, 0.4, 0.3, 1.0),
                "horizontal_bar": (0.4, 0.45, 0.6, 1.0)}
     for s in scene.surfaces:
-        centre, half = _surface_box(s, p)
+        # the scene's solids (ctcs.scene, "Solids"): the surface's own box, then a pedestal
+        (lo, hi), *rest = s.solids_m
+        centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         mu = s.mu_static if support_friction == "static" else s.mu_kinetic
         sg = env_geom(f"surface_{s.name}", mujoco.mjtGeom.mjGEOM_BOX, half, centre, mu,
                       colours[s.kind])
         sg.conaffinity = _ENV_CONAFFINITY | _KIND_PLATE_BIT[s.kind]
         if kinetic_friction == "explicit":
             sg.condim = 1
-        if s.kind == "horizontal_top":  # pedestal under the far part of the top
-            y0 = centre[1] - half[1] + p.table_pedestal_setback_m
-            y1 = centre[1] + half[1]
-            zt = centre[2] - half[2]
-            env_geom(f"surface_{s.name}_pedestal", mujoco.mjtGeom.mjGEOM_BOX,
-                     [half[0], 0.5 * (y1 - y0), 0.5 * zt], [centre[0], 0.5 * (y0 + y1), 0.5 * zt],
-                     mu, colours[s.kind]).conaffinity = _ENV_ALL
+        for lo, hi in rest:  # a table's pedestal under the far part of its top
+            env_geom(f"surface_{s.name}_pedestal", mujoco.mjtGeom.mjGEOM_BOX, 0.5 * (hi - lo),
+                     0.5 * (lo + hi), mu, colours[s.kind]).conaffinity = _ENV_ALL
         if s.kind == "horizontal_bar":  # posts beyond the ends, for looks only
             r = 0.5 * s.params["face_height_m"] * 0.6
             for x in (centre[0] - half[0] - r, centre[0] + half[0] + r):

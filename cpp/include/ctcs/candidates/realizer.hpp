@@ -15,7 +15,8 @@
 // Filters, in order (the first failure is the reason): C1 region (p_c ∈ A_Π), C2 walk
 // (walking: n·v = 0 and p_c + v T ∈ A_Π; sticking is trivially compatible: the stance feet are
 // fixed and the base is still, so J_c v = 0 holds with v = 0), leg IK / extension, leg
-// limits, arm IK, arm limits (margin), and a final self-check of C1 at the assembled q.
+// limits, arm IK, arm limits (margin), a final self-check of C1 at the assembled q, and the
+// clearance of the links from the scene's solids (clearance.hpp).
 //
 // Sensitivity (tangent space, q(θ + dθ) ≈ integrate(q, Y dθ)), implicit function theorem:
 //   base rows: linear R^T ∂p/∂θ, angular ω (body) of ∂R/∂θ = R[ω]×;
@@ -34,6 +35,7 @@
 #include <pinocchio/multibody/model.hpp>
 
 #include "ctcs/candidates/arm_ik.hpp"
+#include "ctcs/candidates/clearance.hpp"
 #include "ctcs/candidates/leg_ik.hpp"
 #include "ctcs/candidates/theta.hpp"
 #include "ctcs/common/unset.hpp"
@@ -78,6 +80,7 @@ struct RealizerSettings {
   double foot_radius_m = kUnset;        ///< foot sphere radius: the foothold's height [m]
   double leg_extension_max = kUnset;    ///< |thigh joint → foot| ≤ this × (thigh + calf)
   double arm_limit_margin_rad = kUnset; ///< realised arm joints keep this margin to the limits [rad]
+  double clearance_m = kUnset;          ///< least separation of a link box from a solid [m]
   double c1_tol_m = 1e-9;             ///< |n·(p_c − p_Π)| at the assembled q [m]
   double tangent_tol = 1e-9;          ///< |n·v| ≤ tangent_tol·max(1, |v|) for walking
   /// Realizer::check of a given q: |n·(p_c − p_Π)|, each foot centre's height above the
@@ -104,9 +107,10 @@ class Realizer {
   /// model: the composite robot (free-flyer root); q_nominal (nq,): the nominal stand, whose
   /// foot positions relative to its base are the nominal foothold offsets. Throws
   /// std::invalid_argument on a bad surface, frame or size.
+  /// clearance: the link boxes and the scene's solids of the clearance filter (empty: none).
   Realizer(pinocchio::Model model, const Eigen::VectorXd& q_nominal,
            std::vector<SurfaceSpec> surfaces, RealizerSettings settings,
-           FrameNames frames = FrameNames());
+           FrameNames frames = FrameNames(), const ClearanceSpec& clearance = ClearanceSpec());
 
   const pinocchio::Model& model() const { return model_; }
   int num_surfaces() const { return static_cast<int>(surfaces_.size()); }
@@ -145,9 +149,15 @@ class Realizer {
   /// is off the plane), kC1Region (outside A_Π), kC2Walk (walking: v_b^d not tangent, or the
   /// point leaves A_Π over the walk), kFootGround (a foot centre not at foot_radius_m above the
   /// ground z = 0), kLegExtension, kLegLimits, kArmIk (the end effector is not at p_e^d, or the
-  /// arm is singular there), kArmLimits (within arm_limit_margin_rad of a limit); else
-  /// kAccepted. The base quaternion must be unit (the caller checks; q is not normalised).
+  /// arm is singular there), kArmLimits (within arm_limit_margin_rad of a limit), kClearance;
+  /// else kAccepted. The base quaternion must be unit (the caller checks; q is not normalised).
   Reason check(const Eigen::VectorXd& q, int surface, Workspace& ws) const;
+
+  /// Least separation [m] of any link box from any solid at the joint placements in `data`
+  /// (forward kinematics done); +inf without boxes or solids. Negative: the least overlap.
+  double link_clearance_m(const pinocchio::Data& data) const;
+  /// link_clearance_m of q (n, nq) row-major → out (n,). threads ≥ 1.
+  void link_clearance_batch(const double* q, int n, double* out, int threads) const;
 
   /// Batches: theta (n, 19) row-major, surface (n,); outputs q (n, nq), reason (n,),
   /// arm_iterations (n,), arm_residual (n,) (any output may be null except q and reason).
@@ -190,8 +200,18 @@ class Realizer {
   Reason solve(const ThetaVector& theta, int surface, Workspace& ws, Eigen::VectorXd& q,
                BasePose& pose, RealizationInfo& info, bool& solvable, bool stop_early) const;
 
+  /// A link box in its parent joint's frame.
+  struct JointBox {
+    pinocchio::JointIndex joint = 0;
+    Eigen::Vector3d centre;
+    Eigen::Matrix3d axes;
+    Eigen::Vector3d half;
+  };
+
   pinocchio::Model model_;
   std::vector<Surface> surfaces_;
+  std::vector<JointBox> link_boxes_;
+  std::vector<SolidSpec> solids_;
   RealizerSettings settings_;
   std::vector<LegGeometry> legs_;
   ArmChain arm_;

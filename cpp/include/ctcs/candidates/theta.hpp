@@ -38,13 +38,14 @@ enum class Reason : std::uint8_t {
   kArmLimits = 7,    ///< an arm joint within arm_limit_margin_rad of its limits
   kC1Plane = 8,      ///< |n·(p_c − p_Π)| above tolerance at the assembled q (self-check)
   kFootGround = 9,   ///< a given q (Realizer::check): a foot centre is not on the ground
+  kClearance = 10,   ///< a link box within clearance_m of a scene solid (clearance.hpp)
 };
-inline constexpr int kNumReasons = 10;
+inline constexpr int kNumReasons = 11;
 
 /// Lower-case names, indexed by Reason (the Python side reads these, never its own copy).
 inline constexpr std::array<const char*, kNumReasons> kReasonNames = {
     "accepted", "c1_region", "c2_walk", "leg_ik", "leg_extension",
-    "leg_limits", "arm_ik", "arm_limits", "c1_plane", "foot_ground"};
+    "leg_limits", "arm_ik", "arm_limits", "c1_plane", "foot_ground", "clearance"};
 
 inline const char* to_string(Reason r) { return kReasonNames[static_cast<int>(r)]; }
 
