@@ -39,6 +39,14 @@ def test_surfaces_are_laid_out_per_the_scene(twin, scene):
             h, fh = s.params["height_m"], s.params["face_height_m"]
             np.testing.assert_allclose(hi - lo, [np.ptp(s.polygon_m[:, 0]), fh, fh])
             assert 0.5 * (lo[2] + hi[2]) == pytest.approx(h)
+        # the twin's boxes are the scene's solids, which the candidates' clearance filter uses
+        np.testing.assert_allclose(lo, s.solids_m[0][0], atol=1e-12)
+        np.testing.assert_allclose(hi, s.solids_m[0][1], atol=1e-12)
+        if s.kind == "horizontal_top":
+            g = mujoco.mj_name2id(twin.model, mujoco.mjtObj.mjOBJ_GEOM, f"surface_{s.name}_pedestal")
+            c, half = twin.model.geom_pos[g], twin.model.geom_size[g]
+            np.testing.assert_allclose(c - half, s.solids_m[1][0], atol=1e-12)
+            np.testing.assert_allclose(c + half, s.solids_m[1][1], atol=1e-12)
 
 
 def test_rays_from_the_robot_side_hit_each_surface_plane(twin, scene):

@@ -160,6 +160,7 @@ def boxes_from_urdf(urdf_path: str | Path, *, skip_links: set[str]) -> tuple[Lin
     one per primitive, one or two per convex mesh (:func:`fit_mesh_boxes`)."""
     root = ET.parse(urdf_path).getroot()
     out = []
+    fitted: dict[tuple[bytes, bytes, bytes], list] = {}
     for link in root.iter("link"):
         name = link.get("name", "")
         if name in skip_links:
@@ -176,7 +177,11 @@ def boxes_from_urdf(urdf_path: str | Path, *, skip_links: set[str]) -> tuple[Lin
                 xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()])
                 R = rpy_to_matrix(*[float(x) for x in origin.get("rpy", "0 0 0").split()])
             if label.endswith(".stl") or label.endswith(".STL"):
-                fits = fit_mesh_boxes((pts @ R.T + xyz).reshape(-1, 3, 3))
+                # the Go2 uses each mesh file on two legs: fit it once
+                key = (pts.tobytes(), R.tobytes(), xyz.tobytes())
+                if key not in fitted:
+                    fitted[key] = fit_mesh_boxes((pts @ R.T + xyz).reshape(-1, 3, 3))
+                fits = fitted[key]
             else:  # a primitive: its own box, exactly
                 fits = [(xyz, R, np.abs(pts[-1]))]
             for c, axes, half in fits:
