@@ -105,6 +105,7 @@ def _run(job: tuple[str, float, float, list[str], bool | None]) -> dict:
             "mpc_failures": r["mpc_failures"], "trot_balanced": r["trot_balanced"],
             "safe_stop_s": r["safe_stop_s"],
             "foot_friction_use_max": r["foot_friction_use"]["max"],
+            "link_contact_share": r["link_contact_fraction"],
             "wall_s": time.perf_counter() - t0}
 
 

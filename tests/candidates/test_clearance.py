@@ -211,3 +211,36 @@ def test_bad_clearance_input():
     spec.links = [box]
     with pytest.raises(ValueError, match="unknown frame"):
         _core.candidates.Realizer(*args, spec)
+
+
+def test_the_twin_sees_the_same_overlaps():
+    """MuJoCo's box–box collision of the twin's link boxes and the realizer's separating-axis
+    test agree: samples the filter rejects touch a solid in the twin, accepted ones do not."""
+    import mujoco
+
+    from ctcs.twin.model import build_twin_model
+
+    task, scene = preset("paper/sticking/2/20"), load_scene()
+    r = CandidateRealizer(task, scene)
+    si = r.surface_names.index("table_0.20")
+    lo, hi = r.theta_bounds(si)
+    th = lo + (hi - lo) * np.random.default_rng(4).random((300, 19))
+    re = r.realize(th, si, complete=True)
+    tm = build_twin_model(r.robot, scene)
+    d = tm.make_data()
+    deep = overlap = clear = 0
+    sep_all = r.link_clearance_m(re.q)
+    for q, reason, s in zip(re.q, re.reason, sep_all):
+        if reason not in (RejectionReason.ACCEPTED, RejectionReason.CLEARANCE):
+            continue
+        tm.set_pin_state(d, q)
+        mujoco.mj_forward(tm.model, d)
+        touching = tm.link_contacts(d) > 0
+        if s < -1e-3:       # overlapping by more than a millimetre
+            assert touching
+            deep += 1
+        elif s > 1e-3:      # clear by a millimetre (the boxes' separation bounds the distance)
+            assert not touching
+            clear += 1
+        overlap += reason == RejectionReason.CLEARANCE
+    assert deep > 20 and clear > 20 and overlap >= deep

@@ -161,7 +161,14 @@ def test_options_and_collision_filter(robot, twin):
     env_geoms = {twin.ground_geom_id, *twin.surface_geom_ids.values()}
     env_geoms |= {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"surface_{n}_pedestal")
                   for n in twin.surface_geom_ids if n.startswith("table")}
-    assert colliding == robot_geoms | env_geoms
+    links = set(twin.link_box_geom_ids)
+    assert len(links) == 16   # the legs' and the arm's boxes of ctcs.model.clearance, feet apart
+    assert colliding == robot_geoms | env_geoms | links
+    # the link boxes meet every surface's solid, not the ground, not the robot
+    solids = env_geoms - {twin.ground_geom_id}
+    assert all(_collides(m, a, b) for a in links for b in solids)
+    assert not any(_collides(m, a, twin.ground_geom_id) for a in links)
+    assert not any(_collides(m, a, b) for a in links for b in robot_geoms | links)
     for g in robot_geoms:
         assert m.geom_priority[g] == 0
     for g in env_geoms:

@@ -120,6 +120,9 @@ class SimResult:
     support_contact_fraction: float
     support_normal_force_mean_N: float
     support_slip_m: float | None      #: sticking only: largest tangential drift of the contact point
+    #: share of the ticks in which a leg's or the arm's link box touches a surface's solid (a
+    #: thigh on a table's edge, a swing calf on a rail; the stance itself is clear of them)
+    link_contact_fraction: float
     #: walking only: the start candidate's two trot phases hold with base accelerations that
     #: cancel over a cycle (ctcs.capability.trot; False: a trot of it is likely to drift or fall)
     trot_balanced: bool | None
@@ -310,7 +313,8 @@ class ClosedLoop:
         z0 = float(d.qpos[tm.base_qpos_adr + 2])
         R0 = d.xmat[tm.base_body_id].reshape(3, 3).copy()
         rec = {k: np.zeros((n, w)) for k, w in (("pe", 3), ("pr", 3), ("wm", 6), ("wp", 6),
-                                                ("pb", 3), ("vb", 3), ("fn", 1), ("pc", 3))}
+                                                ("pb", 3), ("vb", 3), ("fn", 1), ("pc", 3),
+                                                ("lc", 1))}
         ts = np.zeros(n)
         qp_bad = 0
         fell_at: float | None = None
@@ -339,6 +343,7 @@ class ClosedLoop:
             rec["vb"][k] = d.qvel[tm.base_qvel_adr:tm.base_qvel_adr + 3]
             rec["fn"][k] = self._support_normal_force()
             rec["pc"][k] = d.xpos[self._support_body]
+            rec["lc"][k] = tm.link_contacts(d)
             k_done = k + 1
             if recorder is not None:
                 recorder.maybe_capture(d, self.t_s)
@@ -354,10 +359,11 @@ class ClosedLoop:
                          ee_wrench_measured=rec["wm"][sl], ee_wrench_planned=rec["wp"][sl],
                          base_position_m=rec["pb"][sl], base_velocity_mps=rec["vb"][sl],
                          support_normal_force_N=rec["fn"][sl, 0], support_point_m=rec["pc"][sl])
-        return self._result(trace, fell_at, wall, qp_bad, keep_trace)
+        link_share = metrics.fraction_true(rec["lc"][sl, 0] > 0)
+        return self._result(trace, fell_at, wall, qp_bad, keep_trace, link_share)
 
     def _result(self, tr: SimTrace, fell_at: float | None, wall: float, qp_bad: int,
-                keep_trace: bool) -> SimResult:
+                keep_trace: bool, link_contact_fraction: float) -> SimResult:
         task, st = self.task, self.controller.stats
         walking = task.mode == "walking"
         w_d = np.asarray(task.ee_wrench, dtype=float)
@@ -393,6 +399,7 @@ class ClosedLoop:
                 tr.support_normal_force_N > self.config.contact_force_threshold_N),
             support_normal_force_mean_N=float(np.mean(tr.support_normal_force_N)),
             support_slip_m=slip,
+            link_contact_fraction=link_contact_fraction,
             trot_balanced=self.trot_balanced,
             mpc_solve_s=metrics.summary(solve_t),
             mpc_solve_cpu_s=metrics.summary(np.asarray(st.solve_cpu_times_s, dtype=float)),

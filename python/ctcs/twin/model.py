@@ -27,8 +27,10 @@ its friction, ``condim``, ``solref`` and ``solimp`` from the environment geom:
 
 Collision filter: robot geoms ``contype=1, conaffinity=2``; environment geoms
 ``contype=2`` and ``conaffinity`` 1 plus plate bits. The robot therefore never collides with
-itself and the environment never with itself; only feet, trunk box and plate collide (with
-the environment). Visual-only geoms have ``contype=conaffinity=0``. With
+itself and the environment never with itself; feet, trunk box and plate collide with the
+environment, and the legs' and the arm's link boxes (the boxes of the candidates' clearance
+filter, :func:`ctcs.model.clearance.robot_link_boxes`; ``contype=32``) with the surfaces'
+solids but not the ground (``TwinParams.link_boxes_collide``). Visual-only geoms have ``contype=conaffinity=0``. With
 ``plate_contact="by_surface"`` the plate box has ``contype=4``, the edge pad ``contype=8`` and
 the face pad ``contype=16`` (all ``conaffinity=0``): rails carry bit 4, table tops bit 8, the
 wall bit 16, the ground and the table pedestals all three.
@@ -53,6 +55,8 @@ import numpy as np
 
 from ctcs.loads import GRAVITY_MPS2
 from ctcs.model import RobotModel, load_robot
+from ctcs.model.clearance import robot_link_boxes
+from ctcs.model.rotations import matrix_to_quat_xyzw
 from ctcs.model.conventions import qpos_mj_to_pin, qpos_pin_to_mj, qvel_mj_to_pin, qvel_pin_to_mj
 from ctcs.model.description import (
     BASE_FRAME,
@@ -100,6 +104,8 @@ _ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 1, 2
 _ENV_CONTYPE, _ENV_CONAFFINITY = 2, 1
 _PLATE_BOX_BIT, _EDGE_PAD_BIT, _FACE_PAD_BIT = 4, 8, 16
 _ENV_ALL = _ENV_CONAFFINITY | _PLATE_BOX_BIT | _EDGE_PAD_BIT | _FACE_PAD_BIT
+#: The links' boxes (legs, arm: ctcs.model.clearance) meet the surfaces' solids, not the ground.
+_LINK_BOX_BIT = 32
 #: by_surface: the plate geometry bit each surface kind carries
 _KIND_PLATE_BIT = {"vertical_plane": _FACE_PAD_BIT, "horizontal_bar": _PLATE_BOX_BIT,
                    "horizontal_top": _EDGE_PAD_BIT}
@@ -156,6 +162,9 @@ class TwinParams:
     #: The hung end-effector load (``ee_payload_kg``) is a solid sphere of this radius centred
     #: on the ``ee`` origin [m]: its rotational inertia 2/5 m r².
     ee_payload_radius_m: float = 0.03
+    #: The legs' and the arm's links collide with the surfaces' solids as the boxes of the
+    #: candidates' clearance filter (the feet, trunk and plate always collide).
+    link_boxes_collide: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -204,6 +213,14 @@ class TwinModel:
     ee_payload_body_id: int = -1
     ee_payload_geom_id: int = -1
     ee_payload_radius_m: float = TwinParams.ee_payload_radius_m  #: see :class:`TwinParams`
+    #: the legs' and the arm's link boxes (empty unless ``TwinParams.link_boxes_collide``)
+    link_box_geom_ids: tuple[int, ...] = ()
+
+    def link_contacts(self, data: mujoco.MjData) -> int:
+        """How many active contacts a link box (leg or arm) has with a surface's solid."""
+        boxes = self.link_box_geom_ids
+        return sum(1 for k in range(data.ncon)
+                   if data.contact[k].geom1 in boxes or data.contact[k].geom2 in boxes)
 
     @property
     def ee_payload_kg(self) -> float:
@@ -559,6 +576,13 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
                    [desc.foot_radius_m, 0, 0], rgba=(0.1, 0.1, 0.1, 1.0))
         fb.add_site(name=f"{foot}_site", type=mujoco.mjtGeom.mjGEOM_SPHERE,
                     size=[desc.foot_radius_m + p.touch_margin_m, 0, 0], rgba=[0, 0, 0, 0])
+    if p.link_boxes_collide:
+        for k, lb in enumerate(b for b in robot_link_boxes(robot) if b.frame not in desc.foot_frames):
+            quat = matrix_to_quat_xyzw(np.array(lb.axes))
+            g = robot_geom(body(lb.frame), f"{lb.frame}_link_box_{k}", mujoco.mjtGeom.mjGEOM_BOX,
+                           list(lb.half_extents_m), pos=lb.centre_m, rgba=(0.9, 0.5, 0.1, 0.0))
+            g.quat = [quat[3], quat[0], quat[1], quat[2]]
+            g.contype, g.conaffinity, g.group = _LINK_BOX_BIT, 0, 3
     for frame in (EE_FRAME, PLATE_FACE_FRAME, PLATE_EDGE_FRAME):
         body(frame).add_site(name=f"{frame}_site", size=[0.005, 0, 0], rgba=[1, 0, 0, 1])
     body(IMU_LINK).add_site(name="imu_site", size=[0.005, 0, 0], rgba=[0, 1, 0, 1])
@@ -628,12 +652,12 @@ def build_twin_spec(robot: RobotModel | None = None, scene: Scene | None = None,
         mu = s.mu_static if support_friction == "static" else s.mu_kinetic
         sg = env_geom(f"surface_{s.name}", mujoco.mjtGeom.mjGEOM_BOX, half, centre, mu,
                       colours[s.kind])
-        sg.conaffinity = _ENV_CONAFFINITY | _KIND_PLATE_BIT[s.kind]
+        sg.conaffinity = _ENV_CONAFFINITY | _KIND_PLATE_BIT[s.kind] | _LINK_BOX_BIT
         if kinetic_friction == "explicit":
             sg.condim = 1
         for lo, hi in rest:  # a table's pedestal under the far part of its top
             env_geom(f"surface_{s.name}_pedestal", mujoco.mjtGeom.mjGEOM_BOX, 0.5 * (hi - lo),
-                     0.5 * (lo + hi), mu, colours[s.kind]).conaffinity = _ENV_ALL
+                     0.5 * (lo + hi), mu, colours[s.kind]).conaffinity = _ENV_ALL | _LINK_BOX_BIT
         if s.kind == "horizontal_bar":  # posts beyond the ends, for looks only
             r = 0.5 * s.params["face_height_m"] * 0.6
             for x in (centre[0] - half[0] - r, centre[0] + half[0] + r):
@@ -758,6 +782,9 @@ def build_twin_model(robot: RobotModel | None = None, scene: Scene | None = None
         ee_payload_body_id=oid(O.mjOBJ_BODY, EE_PAYLOAD_BODY),
         ee_payload_geom_id=oid(O.mjOBJ_GEOM, EE_PAYLOAD_BODY),
         ee_payload_radius_m=p.ee_payload_radius_m,
+        link_box_geom_ids=tuple(
+            k for k in range(m.ngeom)
+            if "_link_box_" in (mujoco.mj_id2name(m, O.mjOBJ_GEOM, k) or "")),
     )
     tm.torque_limit_Nm.setflags(write=False)
     tm.hang_ee_payload(ee_payload_kg)
