@@ -46,7 +46,7 @@ candidates:
   foot_dy_m: [-0.08, 0.02]          # negative: away from the surface (COM leans onto it)
   nominal_base_height_m: 0.30       # vertical surfaces without a height constraint (wall)
   leg_extension_max: 0.97           # |hip→foot| ≤ this × (thigh + calf): away from full extension
-  clearance_m: 0.0                  # least gap [m] between a link box (legs, feet, arm) and a scene solid
+  clearance_m: 0.01                 # least gap [m] between a link box (legs, feet, arm) and a scene solid
   max_tries_factor: 40              # give up after per_surface × this samples on a surface
 
 ctcs:

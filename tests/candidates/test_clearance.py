@@ -162,13 +162,14 @@ def test_accepted_candidates_keep_the_urdf_geometry_out_of_the_solids(name):
     realizer = CandidateRealizer(task, scene)
     own = realizer.link_clearance_m(cands.q)
     exact = _urdf_geometry_distance(robot, scene, cands.q)
-    assert np.all(own >= default_config().candidates.clearance_m)
+    margin = default_config().candidates.clearance_m
+    assert np.all(own >= margin)
     assert np.all(exact >= -1e-9), [cands.surface_names[i] for i in cands.surface_index[exact < 0]]
     # the boxes are conservative: never closer than the geometry they contain ...
     assert np.all(own <= exact + 1e-9)
-    # ... and the tables' candidates do come close (the filter is active)
+    # ... and the tables' candidates do come close to the margin (the filter is active)
     on_tables = np.array([cands.surface_names[i].startswith("table") for i in cands.surface_index])
-    assert own[on_tables].min() < 0.01
+    assert own[on_tables].min() < margin + 0.01
 
 
 def test_the_filter_rejects_exactly_what_is_closer_than_clearance_m():
@@ -180,6 +181,7 @@ def test_the_filter_rejects_exactly_what_is_closer_than_clearance_m():
     strict = base.__class__(**{**base.__dict__, "candidates": base.candidates.__class__(
         **{**base.candidates.__dict__, "clearance_m": 0.03})})
     r = CandidateRealizer(task, scene, config=strict)
+    assert base.candidates.clearance_m < 0.03
     close = r.link_clearance_m(cands.q) < 0.03
     assert 0 < close.sum() < len(close)
     reason = r.check(cands.q, cands.surface_index)
