@@ -1,9 +1,10 @@
 """The robot's links as oriented boxes, for clearance from the scene's solids (docs/candidates.md).
 
 Each ``<collision>`` element of the composite URDF (the Go2's convex meshes, the NERO's
-cylinders, each in its link's frame) becomes the box along its principal axes that contains
-it, or two such boxes around the halves of a mesh cut across its long axis where they are much
-smaller (a thigh's motor end and its blade). A box's separation from another box is exact by
+cylinders, each in its link's frame) becomes a box that contains it: a primitive's own box, a
+mesh's smaller box of the two along its link's axes and along its principal axes, or two such
+boxes around the halves of the mesh cut across that box's long axis where they are much
+smaller (:func:`fit_mesh_boxes`). A box's separation from another box is exact by
 the separating-axis test (cpp/include/ctcs/candidates/clearance.hpp). Three kinds of geometry
 are treated apart:
 
