@@ -22,7 +22,7 @@ from ctcs.candidates import CandidateError, CandidateRealizer, RejectionReason, 
 from ctcs.config import default_config
 from ctcs.model import load_robot
 from ctcs.model.clearance import read_stl_vertices, robot_link_boxes
-from ctcs.model.rotations import rpy_to_matrix
+from ctcs.model.rotations import quat_xyzw_to_matrix, rpy_to_matrix
 from ctcs.scene import load_scene
 from ctcs.task import preset
 
@@ -30,12 +30,7 @@ sep = _core.candidates.box_separation_m
 
 
 def _random_rotation(rng) -> np.ndarray:
-    q = rng.normal(size=4)
-    q /= np.linalg.norm(q)
-    x, y, z, w = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return quat_xyzw_to_matrix(rng.normal(size=4))
 
 
 def _coal_distance(c, R, half, lo, hi) -> float:
