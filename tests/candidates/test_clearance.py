@@ -21,7 +21,7 @@ from ctcs import _core
 from ctcs.candidates import CandidateError, CandidateRealizer, RejectionReason, generate_candidates
 from ctcs.config import default_config
 from ctcs.model import load_robot
-from ctcs.model.clearance import read_stl_vertices, robot_link_boxes
+from ctcs.model.clearance import ClearanceModelError, read_stl_vertices, robot_link_boxes
 from ctcs.model.rotations import quat_xyzw_to_matrix, rpy_to_matrix
 from ctcs.scene import load_scene
 from ctcs.task import preset
@@ -241,3 +241,44 @@ def test_the_twin_sees_the_same_overlaps():
             clear += 1
         overlap += reason == RejectionReason.CLEARANCE
     assert deep > 20 and clear > 20 and overlap >= deep
+
+
+def _pyramid_triangles(length_m: float = 0.3, half_base_m: float = 0.05) -> np.ndarray:
+    """A square pyramid along z (apex at z = length): a convex mesh whose box halves are much
+    smaller than its one box."""
+    h = half_base_m
+    base = np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]])
+    apex = np.array([0.0, 0.0, length_m])
+    tris = [[base[0], base[2], base[1]], [base[0], base[3], base[2]]]
+    tris += [[base[i], base[(i + 1) % 4], apex] for i in range(4)]
+    return np.array(tris)
+
+
+def test_a_mesh_cut_in_two_stays_covered(tmp_path):
+    """The two-box fit of a tapering convex mesh contains every point inside the mesh (the cut's
+    edge crossings belong to both halves), and an ASCII STL reads as its binary twin."""
+    from ctcs.model.clearance import fit_mesh_boxes
+
+    tri = _pyramid_triangles()
+    boxes = fit_mesh_boxes(tri)
+    assert len(boxes) == 2
+    one = np.prod(2 * np.ptp(tri.reshape(-1, 3), axis=0) / 2)
+    assert sum(np.prod(2 * b[2]) for b in boxes) < 0.8 * one
+    rng = np.random.default_rng(2)
+    v = tri.reshape(-1, 3)
+    pts = np.einsum("kj,kjd->kd", rng.dirichlet(np.ones(5), size=20000),
+                    v[rng.integers(0, len(v), (20000, 5))])
+    inside = np.zeros(len(pts), dtype=bool)
+    for c, axes, half in boxes:
+        inside |= np.all(np.abs((pts - c) @ axes) <= half + 1e-12, axis=1)
+    assert inside.all()
+    ascii_stl = tmp_path / "pyramid.stl"
+    ascii_stl.write_text("solid p\n" + "".join(
+        "facet normal 0 0 0\nouter loop\n" + "".join(f"vertex {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in t)
+        + "endloop\nendfacet\n" for t in tri) + "endsolid p\n")
+    np.testing.assert_allclose(read_stl_vertices(ascii_stl), tri.reshape(-1, 3))
+    (tmp_path / "junk.stl").write_bytes(b"\x00" * 10)
+    (tmp_path / "bad.stl").write_text("solid b\nvertex 0 zero 0\nendsolid b\n")
+    for name in ("junk.stl", "bad.stl"):
+        with pytest.raises(ClearanceModelError, match="not a binary or ASCII STL"):
+            read_stl_vertices(tmp_path / name)

@@ -63,9 +63,12 @@ def read_stl_vertices(path: str | Path) -> np.ndarray:
             return np.frombuffer(data, dtype=rec, count=count, offset=84)["v"].reshape(-1, 3)
     text = data.decode("ascii", errors="strict") if data.lstrip().startswith(b"solid") else ""
     rows = [ln.split()[1:4] for ln in text.splitlines() if ln.strip().startswith("vertex")]
-    if not rows:
-        raise ClearanceModelError(f"{path}: not a binary or ASCII STL file")
-    return np.array(rows, dtype=float)
+    try:
+        if rows:
+            return np.array(rows, dtype=float)
+    except ValueError:
+        pass
+    raise ClearanceModelError(f"{path}: not a binary or ASCII STL file")
 
 
 def fit_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
