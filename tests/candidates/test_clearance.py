@@ -282,3 +282,19 @@ def test_a_mesh_cut_in_two_stays_covered(tmp_path):
     for name in ("junk.stl", "bad.stl"):
         with pytest.raises(ClearanceModelError, match="not a binary or ASCII STL"):
             read_stl_vertices(tmp_path / name)
+
+
+def test_the_fitted_boxes_are_cached_on_disk(tmp_path, monkeypatch):
+    """The boxes read back from the cache equal the fitted ones; a damaged cache file is
+    fitted again and rewritten."""
+    import ctcs.model.clearance as clearance
+
+    monkeypatch.setenv("CTCS_CACHE_DIR", str(tmp_path))
+    robot = load_robot()
+    skip = ("base", "support_plate")
+    fitted = clearance._fitted_links(str(robot.urdf_path), skip)
+    (cache,) = tmp_path.glob("ctcs_link_boxes_*.json")
+    assert clearance._fitted_links(str(robot.urdf_path), skip) == fitted
+    cache.write_text("{not json")
+    assert clearance._fitted_links(str(robot.urdf_path), skip) == fitted
+    assert clearance.boxes_from_urdf(robot.urdf_path, skip_links=set(skip)) == fitted

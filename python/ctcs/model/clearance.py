@@ -19,7 +19,11 @@ Units: metres.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import hashlib
+import json
+import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +33,7 @@ import numpy as np
 from ctcs.model.description import BASE_FRAME, PLATE_LINK
 from ctcs.model.robot import RobotModel
 from ctcs.model.rotations import rpy_to_matrix
+from ctcs.paths import cache_dir
 
 
 class ClearanceModelError(RuntimeError):
@@ -194,10 +199,40 @@ def boxes_from_urdf(urdf_path: str | Path, *, skip_links: set[str]) -> tuple[Lin
     return tuple(out)
 
 
+def _cache_key(urdf_path: str) -> str:
+    """Digest of the URDF text and of every mesh file it names (the fit depends on nothing else
+    but the skipped links, which are part of the cache file's name)."""
+    h = hashlib.sha256(Path(urdf_path).read_bytes())
+    for mesh in ET.parse(urdf_path).getroot().iter("mesh"):
+        fn = Path(mesh.get("filename", ""))
+        h.update(str(fn).encode())
+        h.update(fn.read_bytes() if fn.is_file() else b"missing")
+    return h.hexdigest()[:16]
+
+
+def _fitted_links(urdf_path: str, skip: tuple[str, ...]) -> tuple[LinkBox, ...]:
+    """:func:`boxes_from_urdf`, cached on disk (``ctcs.paths.cache_dir``): every process of the
+    onboard stack needs the same boxes, and fitting them takes ~0.7 s."""
+    key = hashlib.sha256("\0".join(skip).encode()).hexdigest()[:8]
+    path = cache_dir() / f"ctcs_link_boxes_{_cache_key(urdf_path)}_{key}.json"
+    if path.is_file():
+        try:
+            return tuple(LinkBox(b["frame"], tuple(b["centre_m"]), tuple(map(tuple, b["axes"])),
+                                 tuple(b["half_extents_m"]), b["source"])
+                         for b in json.loads(path.read_text()))
+        except (ValueError, KeyError, TypeError):
+            pass   # a damaged cache file is fitted again and rewritten
+    boxes = boxes_from_urdf(urdf_path, skip_links=set(skip))
+    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    tmp.write_text(json.dumps([dataclasses.asdict(b) for b in boxes]))
+    tmp.replace(path)
+    return boxes
+
+
 @functools.lru_cache(maxsize=4)
 def _robot_boxes(urdf_path: str, foot_frames: tuple[str, ...],
                  foot_radius_m: float) -> tuple[LinkBox, ...]:
-    links = boxes_from_urdf(urdf_path, skip_links={BASE_FRAME, PLATE_LINK, *foot_frames})
+    links = _fitted_links(urdf_path, tuple(sorted({BASE_FRAME, PLATE_LINK, *foot_frames})))
     eye = tuple(map(tuple, np.eye(3).tolist()))
     feet = tuple(LinkBox(f, (0.0, 0.0, 0.0), eye, (foot_radius_m,) * 3, "foot sphere")
                  for f in foot_frames)
