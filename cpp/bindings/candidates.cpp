@@ -41,6 +41,15 @@ int check_batch(const DArray& theta, const IArray& surface) {
   return n;
 }
 
+/// q (N, nq), finite → N.
+int check_configurations(const DArray& q, int nq) {
+  require(q.ndim() == 2 && q.shape(1) == nq, "q must have shape (N, " + std::to_string(nq) + ")");
+  const double* d = q.data();
+  for (py::ssize_t i = 0; i < q.size(); ++i)
+    require(std::isfinite(d[i]), "q contains NaN or inf (row " + std::to_string(i / nq) + ")");
+  return static_cast<int>(q.shape(0));
+}
+
 }  // namespace
 
 void bind_candidates(py::module_& m) {
@@ -180,17 +189,10 @@ void bind_candidates(py::module_& m) {
       .def(
           "check",
           [](const Realizer& r, DArray q, IArray surface, int threads) {
-            const int nq = r.model().nq;
-            require(q.ndim() == 2 && q.shape(1) == nq,
-                    "q must have shape (N, " + std::to_string(nq) + ")");
-            const int n = static_cast<int>(q.shape(0));
+            const int n = check_configurations(q, r.model().nq);
             require(surface.ndim() == 1 && surface.shape(0) == n,
                     "surface_index must have shape (N,) with N = " + std::to_string(n));
             require(threads >= 1, "threads must be >= 1");
-            const double* d = q.data();
-            for (py::ssize_t i = 0; i < q.size(); ++i)
-              require(std::isfinite(d[i]), "q contains NaN or inf (row " +
-                                               std::to_string(i / nq) + ")");
             py::array_t<std::uint8_t> reason(n);
             {
               py::gil_scoped_release release;
@@ -204,15 +206,8 @@ void bind_candidates(py::module_& m) {
       .def(
           "link_clearance",
           [](const Realizer& r, DArray q, int threads) {
-            const int nq = r.model().nq;
-            require(q.ndim() == 2 && q.shape(1) == nq,
-                    "q must have shape (N, " + std::to_string(nq) + ")");
+            const int n = check_configurations(q, r.model().nq);
             require(threads >= 1, "threads must be >= 1");
-            const int n = static_cast<int>(q.shape(0));
-            const double* d = q.data();
-            for (py::ssize_t i = 0; i < q.size(); ++i)
-              require(std::isfinite(d[i]), "q contains NaN or inf (row " +
-                                               std::to_string(i / nq) + ")");
             py::array_t<double> out(n);
             {
               py::gil_scoped_release release;

@@ -258,7 +258,10 @@ Reason Realizer::solve(const ThetaVector& th, int surface, Workspace& ws, Eigen:
         pinocchio::updateFramePlacement(model_, ws.data, legs_[i].foot_frame).translation();
     if ((f - foothold(s, th, i)).norm() > settings_.c1_tol_m) fail(Reason::kLegIk);
   }
-  if (link_clearance_m(ws.data) < settings_.clearance_m) fail(Reason::kClearance);
+  // The costliest filter last, and skipped once a sample is rejected (generation).
+  if (!(stop_early && reason != Reason::kAccepted) &&
+      link_clearance_m(ws.data) < settings_.clearance_m)
+    fail(Reason::kClearance);
   return reason;
 }
 

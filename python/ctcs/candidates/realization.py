@@ -228,6 +228,20 @@ class CandidateRealizer:
                                  f"({', '.join(self.surface_names)})")
         return np.ascontiguousarray(si, dtype=np.int32)
 
+    def _configurations(self, q: np.ndarray) -> tuple[np.ndarray, bool]:
+        """q (N, 26) or (26,), finite → ((N, 26) array, whether one was given)."""
+        arr = np.asarray(q, dtype=float)
+        single = arr.ndim == 1
+        if single:
+            arr = arr[None, :]
+        nq = self.robot.nq
+        if arr.ndim != 2 or arr.shape[1] != nq:
+            raise CandidateError(f"q: expected shape (N, {nq}) or ({nq},), got {np.shape(q)}")
+        if not np.all(np.isfinite(arr)):
+            rows = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
+            raise CandidateError(f"q: NaN or inf in row(s) {rows[:10].tolist()}")
+        return arr, single
+
     # ------------------------------------------------------------------ batch calls
     def realize(self, theta: np.ndarray, surface_index, *, threads: int | None = None,
                 complete: bool = False) -> Realization:
@@ -251,16 +265,7 @@ class CandidateRealizer:
 
         Raises CandidateError on a wrong shape, NaN or inf, or a base quaternion that is not
         unit (|‖quat‖ − 1| > 1e-9: q is a configuration, never normalised here)."""
-        arr = np.asarray(q, dtype=float)
-        single = arr.ndim == 1
-        if single:
-            arr = arr[None, :]
-        nq = self.robot.nq
-        if arr.ndim != 2 or arr.shape[1] != nq:
-            raise CandidateError(f"q: expected shape (N, {nq}) or ({nq},), got {np.shape(q)}")
-        if not np.all(np.isfinite(arr)):
-            rows = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
-            raise CandidateError(f"q: NaN or inf in row(s) {rows[:10].tolist()}")
+        arr, single = self._configurations(q)
         bad = np.flatnonzero(np.abs(np.linalg.norm(arr[:, 3:7], axis=1) - 1.0) > _UNIT_QUATERNION_TOL)
         if bad.size:
             raise CandidateError(f"q: the base quaternion q[3:7] is not unit in row(s) "
@@ -273,12 +278,7 @@ class CandidateRealizer:
         """Least separation [m] of the robot's link boxes from the scene's solids at q (N, 26)
         or (26,) → (N,) (or one): positive, a lower bound of the gap; negative, the least
         overlap (``candidates.clearance_m`` is the filter's threshold)."""
-        arr = np.asarray(q, dtype=float)
-        single = arr.ndim == 1
-        arr = arr[None, :] if single else arr
-        if arr.ndim != 2 or arr.shape[1] != self.robot.nq or not np.all(np.isfinite(arr)):
-            raise CandidateError(f"q: expected finite (N, {self.robot.nq}) or ({self.robot.nq},), "
-                                 f"got shape {np.shape(q)}")
+        arr, single = self._configurations(q)
         out = self._core.link_clearance(np.ascontiguousarray(arr), threads or default_threads())
         return out[0] if single else out
 

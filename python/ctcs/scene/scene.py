@@ -181,13 +181,7 @@ def _solids(kind: str, poly: np.ndarray, normal: np.ndarray, params: dict[str, f
         if kind == "vertical_plane":
             lo[2] = 0.0
         boxes = [(lo, hi)]
-    out = []
-    for a, b in boxes:
-        a, b = np.array(a, dtype=float), np.array(b, dtype=float)
-        a.setflags(write=False)
-        b.setflags(write=False)
-        out.append((a, b))
-    return tuple(out)
+    return tuple((_arr(a, (3,)), _arr(b, (3,))) for a, b in boxes)
 
 
 def _surface(raw: Any, i: int, layout: dict[str, float], sizes: dict[str, float]) -> Surface:

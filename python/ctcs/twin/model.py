@@ -218,9 +218,10 @@ class TwinModel:
 
     def link_contacts(self, data: mujoco.MjData) -> int:
         """How many active contacts a link box (leg or arm) has with a surface's solid."""
-        boxes = self.link_box_geom_ids
-        return sum(1 for k in range(data.ncon)
-                   if data.contact[k].geom1 in boxes or data.contact[k].geom2 in boxes)
+        if data.ncon == 0 or not self.link_box_geom_ids:
+            return 0
+        pairs = np.asarray(data.contact.geom)   # (ncon, 2) geom ids
+        return int(np.isin(pairs, self.link_box_geom_ids).any(axis=1).sum())
 
     @property
     def ee_payload_kg(self) -> float:
